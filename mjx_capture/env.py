@@ -1,0 +1,259 @@
+"""The soft-capture environment: pure single-instance `reset`/`step` over MJX, brax-compatible.
+
+`CaptureEnv` follows `brax.envs.base.Env` (reset(rng) -> State, step(state, action) -> State) so
+brax wrappers and trainers can drive it. Batch it with `jax.vmap` (or brax's VmapWrapper) and use
+`AutoReset` for continuing rollouts; it keeps the true final observation for bootstrapping.
+
+Episodes end only by truncation at `episode_length`; `info['truncation']` and
+`info['terminated']` are kept apart (`terminated` is always 0 in this task, there is no true
+terminal state). A step whose physics produced NaN/inf is discarded (the state before it is kept),
+its episode is truncated and counted in `metrics['nan_reset']`, so one bad env never poisons a
+batch.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from brax.envs.base import Env, State, Wrapper
+from mujoco import mjx
+
+from mjx_capture import geometry, observation, randomize, rewards
+from mjx_capture.config import EnvConfig
+from mjx_capture.scene import Scene, load_scene
+
+# Per-step quantities copied to `metrics` (floats), so that wrappers and loggers see them all.
+# Per-episode running sums (info['sums']): divide by the step count for episode means.
+SUM_KEYS = rewards.TERMS + ("total", "in_contact", "enclosed", "touch")
+METRIC_KEYS = rewards.TERMS + ("total", "distance_m", "angle_rad", "touch", "in_contact",
+                               "enclosed", "success", "streak", "longest_streak",
+                               "first_success_step", "nan_reset")
+
+
+class CaptureEnv(Env):
+  """Free-floating gripper approaching a drifting box target (paper Sec. III)."""
+
+  def __init__(self, cfg: EnvConfig = EnvConfig(), scene: Optional[Scene] = None):
+    self.cfg = cfg
+    self.scene = scene if scene is not None else load_scene(cfg)
+    sc, ids = self.scene, self.scene.ids
+    self._model = sc.mjx_model
+    self._template = mjx.make_data(self._model)
+    self._geom = rewards.RewardGeometry(
+        capture_pos=jnp.asarray(sc.capture_pos, jnp.float32),
+        capture_quat=jnp.asarray(cfg.reward.capture_quat, jnp.float32),
+        hull_a=jnp.asarray(sc.hull_a, jnp.float32),
+        hull_b=jnp.asarray(sc.hull_b, jnp.float32),
+        key_points=jnp.asarray(sc.key_points, jnp.float32),
+    )
+    m = sc.mj_model
+    pair = (m.geom_contype[ids.gripper_geoms] & m.geom_conaffinity[ids.target_geom]) | (
+        m.geom_conaffinity[ids.gripper_geoms] & m.geom_contype[ids.target_geom])
+    if not pair.any():
+      raise ValueError("the scene has no gripper-target collision pairs (check contype/conaffinity)")
+    self._obs_size = observation.size(cfg.obs_mode, cfg.tactile)
+
+  # ------------------------------------------------------------------ brax Env interface
+  @property
+  def observation_size(self) -> int:
+    return self._obs_size
+
+  @property
+  def action_size(self) -> int:
+    return 6
+
+  @property
+  def backend(self) -> str:
+    return "mjx"
+
+  @property
+  def dt(self) -> float:
+    return self.cfg.control_dt
+
+  # ------------------------------------------------------------------ helpers
+  def _model_for_mass(self, mass: jax.Array):
+    """The MJX model with this episode's target mass: mass, inertia and the mass-dependent
+    constants mj_setConst would give (inverse weights scale as 1/mass for a fixed shape)."""
+    m, sc, ids = self._model, self.scene, self.scene.ids
+    b, dof = ids.target_body, slice(ids.target_qvel, ids.target_qvel + 6)
+    scale = sc.target_mass0 / mass
+    return m.replace(
+        body_mass=m.body_mass.at[b].set(mass),
+        body_inertia=m.body_inertia.at[b].set(mass * jnp.asarray(sc.target_unit_inertia)),
+        body_invweight0=m.body_invweight0.at[b].multiply(scale),
+        dof_invweight0=m.dof_invweight0.at[dof].multiply(scale),
+    )
+
+  def _target_state(self, data):
+    i, v = self.scene.ids.target_qpos, self.scene.ids.target_qvel
+    pos, quat = data.qpos[i:i + 3], data.qpos[i + 3:i + 7]
+    linvel = data.qvel[v:v + 3]
+    angvel = geometry.quat_to_mat(quat) @ data.qvel[v + 3:v + 6]  # free joint: body frame
+    return pos, quat, linvel, angvel
+
+  def in_contact(self, data) -> jax.Array:
+    """Any gripper-target contact with signed distance below the configured threshold."""
+    c = data._impl.contact
+    ids = self.scene.ids
+    g0, g1 = c.geom[:, 0], c.geom[:, 1]
+    pair = (jnp.isin(g0, ids.gripper_geoms) & (g1 == ids.target_geom)) | (
+        jnp.isin(g1, ids.gripper_geoms) & (g0 == ids.target_geom))
+    return jnp.any(pair & (c.dist < self.cfg.reward.contact_penetration))
+
+  def _observe(self, key, gripper_pos, gripper_quat, gripper_linvel, gripper_angvel, data,
+               touch) -> jax.Array:
+    rc = self.cfg.randomization
+    t_pos, t_quat, t_lin, t_ang = self._target_state(data)
+    k1, k2, k3 = jax.random.split(key, 3)
+    t_pos = t_pos + jax.random.uniform(k1, (3,), minval=-1) * rc.obs_target_pos_noise
+    t_lin = t_lin + jax.random.uniform(k2, (3,), minval=-1) * rc.obs_target_vel_noise
+    t_ang = t_ang + jax.random.uniform(k3, (3,), minval=-1) * rc.obs_target_vel_noise
+    palm = gripper_pos + geometry.quat_to_mat(gripper_quat) @ jnp.asarray(self.scene.palm_front_pos)
+    closest = geometry.closest_point_on_box(palm, t_pos, geometry.quat_to_mat(t_quat),
+                                            jnp.asarray(self.scene.target_half_size)) - palm
+    return observation.build(
+        self.cfg.obs_mode, self.cfg.tactile, gripper_pos=gripper_pos, gripper_quat=gripper_quat,
+        gripper_linvel=gripper_linvel, gripper_angvel=gripper_angvel, target_pos=t_pos,
+        target_quat=t_quat, target_linvel=t_lin, target_angvel=t_ang, closest_vec=closest,
+        touch=touch)
+
+  # ------------------------------------------------------------------ reset / step
+  def reset(self, rng: jax.Array) -> State:
+    k_params, k_obs, k_next = jax.random.split(rng, 3)
+    p = randomize.draw(k_params, self.cfg.randomization, self._geom.capture_quat)
+    ids = self.scene.ids
+    qpos = jnp.zeros(self._model.nq).at[ids.target_qpos:ids.target_qpos + 3].set(p.target_pos)
+    qpos = qpos.at[ids.target_qpos + 3:ids.target_qpos + 7].set(p.target_quat)
+    ang_body = geometry.quat_to_mat(p.target_quat).T @ p.target_angvel
+    qvel = jnp.zeros(self._model.nv).at[ids.target_qvel:ids.target_qvel + 3].set(p.target_linvel)
+    qvel = qvel.at[ids.target_qvel + 3:ids.target_qvel + 6].set(ang_body)
+    g_pos = jnp.asarray(self.cfg.randomization.gripper_start_pos, jnp.float32)
+    # No physics at reset: the next mjx.step recomputes everything from qpos/qvel/mocap. The
+    # target starts well clear of the gripper, so the touch reading is 0.
+    data = self._template.replace(
+        qpos=qpos, qvel=qvel,
+        mocap_pos=self._template.mocap_pos.at[ids.mocap].set(g_pos),
+        mocap_quat=self._template.mocap_quat.at[ids.mocap].set(p.gripper_quat))
+    zero3 = jnp.zeros(3)
+    obs = self._observe(k_obs, g_pos, p.gripper_quat, zero3, zero3, data, jnp.zeros(()))
+    named = rewards.terms(self._geom, g_pos, p.gripper_quat, p.target_pos, p.target_quat,
+                          jnp.zeros((), bool))
+    streak = rewards.streak_init()
+    metrics = {k: jnp.zeros(()) for k in METRIC_KEYS}
+    metrics.update({k: named[k] for k in ("distance_m", "angle_rad")})
+    metrics["first_success_step"] = jnp.full((), -1.0, jnp.float32)
+    info = {
+        "rng": k_next,
+        "step": jnp.zeros((), jnp.int32),
+        "target_mass": p.target_mass,
+        "gripper_linvel": zero3,
+        "gripper_angvel": zero3,
+        "streak": streak,
+        "sums": {k: jnp.zeros(()) for k in SUM_KEYS},
+        "truncation": jnp.zeros(()),
+        "terminated": jnp.zeros(()),
+    }
+    return State(pipeline_state=data, obs=obs, reward=jnp.zeros(()), done=jnp.zeros(()),
+                 metrics=metrics, info=info)
+
+  def step(self, state: State, action: jax.Array) -> State:
+    cfg, ids = self.cfg, self.scene.ids
+    rng, k_act, k_obs = jax.random.split(state.info["rng"], 3)
+    a = jnp.clip(action, -1.0, 1.0)
+    a = a * (1.0 + jax.random.uniform(k_act, (6,), minval=-1) * cfg.randomization.action_noise)
+
+    data0 = state.pipeline_state
+    g_pos0, g_quat0 = data0.mocap_pos[ids.mocap], data0.mocap_quat[ids.mocap]
+    # Displacement in the gripper's own body frame (paper Sec. III-B).
+    g_pos = g_pos0 + geometry.quat_to_mat(g_quat0) @ (cfg.max_translation * a[:3])
+    g_quat = geometry.quat_normalize(
+        geometry.quat_mul(g_quat0, geometry.quat_from_rotvec(cfg.max_rotation * a[3:])))
+    data = data0.replace(mocap_pos=data0.mocap_pos.at[ids.mocap].set(g_pos),
+                         mocap_quat=data0.mocap_quat.at[ids.mocap].set(g_quat))
+    model = self._model_for_mass(state.info["target_mass"])
+    for _ in range(cfg.substeps):  # static, small: unrolled
+      data = mjx.step(model, data)
+
+    bad = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
+    data = jax.tree.map(lambda new, old: jnp.where(bad, old, new), data, data0)
+    g_pos = jnp.where(bad, g_pos0, g_pos)
+    g_quat = jnp.where(bad, g_quat0, g_quat)
+
+    g_lin = (g_pos - g_pos0) / cfg.control_dt
+    g_ang = geometry.quat_angvel(g_quat0, g_quat, cfg.control_dt)
+    touch = data.sensordata[ids.total_touch_adr]
+    contact = self.in_contact(data)
+    t_pos, t_quat, _, _ = self._target_state(data)
+    named = rewards.terms(self._geom, g_pos, g_quat, t_pos, t_quat, contact)
+    reward = jnp.where(bad, 0.0, rewards.total(named))
+
+    step = state.info["step"] + 1
+    streak = rewards.streak_update(state.info["streak"], reward, step,
+                                   cfg.reward.success_threshold, cfg.reward.success_steps)
+    truncated = (step >= cfg.episode_length) | bad
+    obs = self._observe(k_obs, g_pos, g_quat, g_lin, g_ang, data, touch)
+
+    metrics = {t: named[t] for t in rewards.TERMS + ("distance_m", "angle_rad")}
+    metrics.update(
+        total=reward, touch=touch, in_contact=contact.astype(jnp.float32),
+        enclosed=named["surrounding"], success=streak.success.astype(jnp.float32),
+        streak=streak.current.astype(jnp.float32),
+        longest_streak=streak.longest.astype(jnp.float32),
+        first_success_step=streak.first_success_step.astype(jnp.float32),
+        nan_reset=bad.astype(jnp.float32))
+    sums = {k: state.info["sums"][k] + metrics[k] for k in SUM_KEYS}
+    info = dict(state.info, rng=rng, step=step, sums=sums, gripper_linvel=g_lin, gripper_angvel=g_ang,
+                streak=streak, truncation=truncated.astype(jnp.float32),
+                terminated=jnp.zeros(()))
+    return state.replace(pipeline_state=data, obs=obs, reward=reward,
+                         done=truncated.astype(jnp.float32), metrics=metrics, info=info)
+
+  # ------------------------------------------------------------------ conveniences
+  def link_touch(self, data) -> jax.Array:
+    """Per-link touch readings, in the order of `scene.ids.link_touch_names`."""
+    return data.sensordata[self.scene.ids.link_touch_adr]
+
+
+class AutoReset(Wrapper):
+  """Resets finished episodes in place with a fresh randomised start (reset is physics-free and
+  cheap, so it is computed every step and selected). Before overwriting, the finished episode's
+  true last observation is kept in `info['final_obs']` and its metrics in `info['episode']`, so a
+  learner can bootstrap on truncation and loggers see complete episodes."""
+
+  def reset(self, rng: jax.Array) -> State:
+    state = self.env.reset(rng)
+    state.info["final_obs"] = state.obs
+    state.info["episode"] = dict(state.metrics)
+    return state
+
+  def step(self, state: State, action: jax.Array) -> State:
+    state = self.env.step(state, action)
+    # fold_in: a key stream independent of the one the env's next step splits.
+    fresh = self.env.reset(jax.random.fold_in(state.info["rng"], 1))
+    done = state.done > 0
+
+    def pick(f, s):
+      return jnp.where(done, f, s)
+
+    info = dict(state.info)
+    keep = {k: info.pop(k) for k in ("truncation", "terminated", "final_obs", "episode") if k in info}
+    new_info = jax.tree.map(pick, {k: fresh.info[k] for k in info}, info)
+    new_info["truncation"] = keep["truncation"]
+    new_info["terminated"] = keep["terminated"]
+    new_info["final_obs"] = state.obs
+    new_info["episode"] = dict(state.metrics)
+    return state.replace(
+        pipeline_state=jax.tree.map(pick, fresh.pipeline_state, state.pipeline_state),
+        obs=pick(fresh.obs, state.obs), info=new_info)
+
+
+def make_env(cfg: EnvConfig = EnvConfig(), scene: Optional[Scene] = None) -> CaptureEnv:
+  return CaptureEnv(cfg, scene)
+
+
+def batched(fn: Any) -> Any:
+  """vmap at the edge: single-instance env function -> batched."""
+  return jax.vmap(fn)

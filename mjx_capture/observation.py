@@ -1,0 +1,99 @@
+"""The observation layout, in one table, and its builder.
+
+`layout(obs_mode, tactile)` lists (name, slice, meaning) for every index: the one place where the
+39/40-D paper layout (and the continuous `rot6d` variant) is defined. All vectors are in the world
+(inertial) frame, as in the paper; angles in radians; no normalisation (the trainer may add it).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from mjx_capture import geometry
+
+# (name, meaning). Orientation entries have 3 values (Euler) in 'paper' mode and 6 in 'rot6d'.
+_ENTRIES = (
+    ("gripper_pos", "gripper position"),
+    ("gripper_rot", "gripper orientation"),
+    ("gripper_linvel", "gripper linear velocity"),
+    ("gripper_angvel", "gripper angular velocity"),
+    ("target_pos", "observed target position (with observation noise)"),
+    ("target_rot", "target orientation"),
+    ("rel_pos", "observed target position - gripper position"),
+    ("rel_rot", "relative orientation"),
+    ("target_linvel", "observed target linear velocity (with observation noise)"),
+    ("target_angvel", "observed target angular velocity (with observation noise)"),
+    ("rel_linvel", "observed target linear velocity - gripper linear velocity"),
+    ("rel_angvel", "observed target angular velocity - gripper angular velocity"),
+    ("closest_vec", "closest point of the (observed) target box minus the palm's front-face centre"),
+)
+_ROT = {"gripper_rot", "target_rot", "rel_rot"}
+_ROT_MEANING = {
+    "paper": "Euler roll, pitch, yaw (R = Rz Ry Rx, PyBullet's convention); rel_rot = target - gripper",
+    "rot6d": "first two columns of the rotation matrix; rel_rot = columns of R_gripper^T R_target",
+}
+
+
+class Entry(NamedTuple):
+  name: str
+  start: int
+  stop: int
+  meaning: str
+
+
+def layout(obs_mode: str, tactile: bool) -> tuple[Entry, ...]:
+  """Every observation entry with its index range; the last is the touch force if tactile."""
+  out, i = [], 0
+  for name, meaning in _ENTRIES:
+    n = (6 if obs_mode == "rot6d" else 3) if name in _ROT else 3
+    if name in _ROT:
+      meaning = f"{meaning}: {_ROT_MEANING[obs_mode]}"
+    out.append(Entry(name, i, i + n, meaning))
+    i += n
+  if tactile:
+    out.append(Entry("touch", i, i + 1,
+                     "summed normal contact force on the gripper, N (touch sensor)"))
+  return tuple(out)
+
+
+def size(obs_mode: str, tactile: bool) -> int:
+  return layout(obs_mode, tactile)[-1].stop
+
+
+def describe(obs_mode: str = "paper", tactile: bool = True) -> str:
+  """A printable index table (used in docs and `python -m mjx_capture.observation`)."""
+  rows = [f"{'index':>7}  {'name':<15} meaning"]
+  for e in layout(obs_mode, tactile):
+    idx = f"{e.start}" if e.stop - e.start == 1 else f"{e.start}-{e.stop - 1}"
+    rows.append(f"{idx:>7}  {e.name:<15} {e.meaning}")
+  return "\n".join(rows)
+
+
+def build(obs_mode: str, tactile: bool, *, gripper_pos, gripper_quat, gripper_linvel,
+          gripper_angvel, target_pos, target_quat, target_linvel, target_angvel, closest_vec,
+          touch) -> jax.Array:
+  """Concatenates the quantities in layout order (single instance)."""
+  if obs_mode == "paper":
+    g_rot = geometry.quat_to_euler(gripper_quat)
+    t_rot = geometry.quat_to_euler(target_quat)
+    r_rot = t_rot - g_rot
+  else:
+    rg = geometry.quat_to_mat(gripper_quat)
+    rt = geometry.quat_to_mat(target_quat)
+    g_rot, t_rot = geometry.mat_to_rot6d(rg), geometry.mat_to_rot6d(rt)
+    r_rot = geometry.mat_to_rot6d(rg.T @ rt)
+  parts = [gripper_pos, g_rot, gripper_linvel, gripper_angvel, target_pos, t_rot,
+           target_pos - gripper_pos, r_rot, target_linvel, target_angvel,
+           target_linvel - gripper_linvel, target_angvel - gripper_angvel, closest_vec]
+  if tactile:
+    parts.append(jnp.reshape(touch, (1,)))
+  return jnp.concatenate(parts)
+
+
+if __name__ == "__main__":
+  for mode in ("paper", "rot6d"):
+    print(f"obs_mode={mode!r}, tactile=True ({size(mode, True)} values; {size(mode, False)} without touch)")
+    print(describe(mode, True), end="\n\n")

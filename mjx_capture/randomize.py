@@ -1,0 +1,64 @@
+"""Per-episode domain randomisation draws (single instance; ranges from RandomizationConfig)."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from mjx_capture import geometry
+from mjx_capture.config import RandomizationConfig
+
+
+class EpisodeParams(NamedTuple):
+  """Everything random about one episode's start."""
+
+  target_pos: jax.Array  # (3,) world
+  target_quat: jax.Array  # (4,)
+  target_linvel: jax.Array  # (3,) world
+  target_angvel: jax.Array  # (3,) world
+  target_mass: jax.Array  # ()
+  gripper_quat: jax.Array  # (4,)
+
+
+def uniform_axis(key: jax.Array) -> jax.Array:
+  v = jax.random.normal(key, (3,))
+  return v / jnp.maximum(jnp.linalg.norm(v), 1e-12)
+
+
+def rotation_in_cone(key: jax.Array, max_angle: float) -> jax.Array:
+  """A rotation drawn uniformly (Haar measure) among those with geodesic angle <= max_angle.
+
+  The Haar density of the angle is proportional to 1 - cos(theta); its CDF
+  (theta - sin theta) / (a - sin a) is inverted by bisection (monotone, 40 halvings = exact to
+  float precision). max_angle = pi gives a uniform rotation."""
+  k_axis, k_u = jax.random.split(key)
+  if max_angle <= 0:
+    return jnp.array([1.0, 0.0, 0.0, 0.0])
+  u = jax.random.uniform(k_u) * (max_angle - jnp.sin(max_angle))
+
+  def bisect(_, lo_hi):
+    lo, hi = lo_hi
+    mid = 0.5 * (lo + hi)
+    below = (mid - jnp.sin(mid)) < u
+    return jnp.where(below, mid, lo), jnp.where(below, hi, mid)
+
+  lo, hi = jax.lax.fori_loop(0, 40, bisect, (jnp.zeros(()), jnp.full((), max_angle)))
+  return geometry.quat_from_rotvec(uniform_axis(k_axis) * 0.5 * (lo + hi))
+
+
+def draw(key: jax.Array, cfg: RandomizationConfig, capture_quat: jax.Array) -> EpisodeParams:
+  keys = jax.random.split(key, 7)
+  half = jnp.asarray(cfg.target_pos_half_range)
+  pos = jnp.asarray(cfg.target_pos_center) + jax.random.uniform(keys[0], (3,), minval=-1) * half
+  yaw = jax.random.uniform(keys[1], minval=cfg.target_yaw_range[0], maxval=cfg.target_yaw_range[1])
+  target_quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
+  linvel = jax.random.uniform(keys[2], (3,), minval=-1) * cfg.target_lin_vel_max
+  rate = jax.random.uniform(keys[3]) * cfg.target_ang_vel_max
+  angvel = uniform_axis(keys[4]) * rate
+  mass = jax.random.uniform(keys[5], minval=cfg.target_mass_range[0], maxval=cfg.target_mass_range[1])
+  # The aligned gripper orientation satisfies q_g * q_capture = q_target; perturb it in a cone.
+  aligned = geometry.quat_mul(target_quat, geometry.quat_conj(capture_quat))
+  gripper_quat = geometry.quat_mul(aligned, rotation_in_cone(keys[6], cfg.gripper_max_angle))
+  return EpisodeParams(pos, target_quat, linvel, angvel, mass, gripper_quat)
