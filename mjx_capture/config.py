@@ -229,3 +229,132 @@ def reference_env_config(tactile: bool = False) -> EnvConfig:
 
 def dumps(cfg) -> str:
   return json.dumps(dataclasses.asdict(cfg), indent=2, sort_keys=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class SACConfig:
+  """Soft Actor-Critic hyperparameters (paper Table I unless said otherwise)."""
+
+  actor_hidden: tuple[int, ...] = (256, 256)
+  """Actor MLP hidden sizes (paper: s x 256 x 256 x a, ReLU, tanh output)."""
+  critic_hidden: tuple[int, ...] = (256, 256)
+  """Each twin critic's hidden sizes (paper: (s+a) x 256 x 256 x 1)."""
+  critic_layer_norm: bool = False
+  """LayerNorm after each critic hidden layer (not in the paper; FastTD3/FastSAC use it)."""
+  actor_lr: float = 3e-4
+  critic_lr: float = 3e-4
+  alpha_lr: float = 3e-4
+  """Temperature learning rate (SB3, the reference's library, uses the actor's 3e-4)."""
+  init_alpha: float = 1.0
+  """Initial entropy temperature (SB3's 'auto' starts at 1.0)."""
+  target_entropy: float = -6.0
+  """Entropy target of automatic tuning; -|A| = -6 is SB3's default, the reference's value."""
+  gamma: float = 0.99
+  tau: float = 0.005
+  batch_size: int = 1024
+  buffer_size: int = 1_000_000
+  utd: float = 0.25
+  """Gradient updates per environment transition. The paper's "train frequency 4" with one
+  gradient step means one update per 4 transitions (0.25); the reference code, with 4 envs
+  sharing that schedule, did one per 16 (0.0625)."""
+  learning_starts: int = 10_000
+  """Transitions collected with uniform random actions before learning starts (SB3: 100 for
+  one env; a batched collector fills far faster, so we warm the buffer more)."""
+  obs_norm: bool = False
+  """Normalise observations by running mean/std (not in the paper)."""
+  max_grad_norm: float = 0.0
+  """Global gradient-norm clip; 0 = off (the paper and SB3 do not clip)."""
+
+  def __post_init__(self):
+    for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha"):
+      _check(getattr(self, name) > 0, f"{name} must be > 0, got {getattr(self, name)}")
+    _check(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
+    _check(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
+    _check(self.batch_size >= 1, f"batch_size must be >= 1, got {self.batch_size}")
+    _check(self.buffer_size >= self.batch_size,
+           f"buffer_size ({self.buffer_size}) must be >= batch_size ({self.batch_size})")
+    _check(self.utd > 0, f"utd must be > 0, got {self.utd}")
+    _check(self.learning_starts >= 0, "learning_starts must be >= 0")
+    _check(self.max_grad_norm >= 0, "max_grad_norm must be >= 0")
+    _check(all(h >= 1 for h in self.actor_hidden + self.critic_hidden), "hidden sizes must be >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+  """The training run: budget, batching, evaluation, checkpoints."""
+
+  num_envs: int = 512
+  """Environments stepped in parallel (one transition each per iteration)."""
+  total_steps: int = 20_000_000
+  """Environment transitions to collect (paper: 40,000 episodes x 500 steps = 20M)."""
+  seed: int = 0
+  iters_per_chunk: int = 200
+  """Iterations (collect + insert + updates) fused into one jitted lax.scan between logs."""
+  eval_every: int = 500_000
+  """Env steps between deterministic evaluations (0 = only at the end)."""
+  eval_episodes: int = 256
+  """Randomised episodes per evaluation (a separate key stream from training)."""
+  checkpoint_every: int = 1_000_000
+  """Env steps between checkpoints (also written at the end and on Ctrl-C)."""
+  keep_checkpoints: int = 3
+  checkpoint_buffer: bool = True
+  """Include the replay buffer in checkpoints (needed for an exact resume)."""
+
+  def __post_init__(self):
+    _check(self.num_envs >= 1, f"num_envs must be >= 1, got {self.num_envs}")
+    _check(self.total_steps >= 1, f"total_steps must be >= 1, got {self.total_steps}")
+    _check(self.iters_per_chunk >= 1, "iters_per_chunk must be >= 1")
+    _check(self.eval_every >= 0, "eval_every must be >= 0")
+    _check(self.eval_episodes >= 1, "eval_episodes must be >= 1")
+    _check(self.checkpoint_every >= 0, "checkpoint_every must be >= 0")
+    _check(self.keep_checkpoints >= 1, "keep_checkpoints must be >= 1")
+
+  @property
+  def steps_per_chunk(self) -> int:
+    return self.num_envs * self.iters_per_chunk
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+  """Everything a training run needs; saved as config.json in the run folder."""
+
+  env: EnvConfig = EnvConfig()
+  sac: SACConfig = SACConfig()
+  train: TrainConfig = TrainConfig()
+
+  def to_dict(self) -> dict:
+    return dataclasses.asdict(self)
+
+  @classmethod
+  def from_dict(cls, d: Mapping[str, Any]) -> "RunConfig":
+    return _from_dict(cls, d)
+
+
+# Named presets. Each documents where its numbers come from.
+PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    # Paper Table I, SB3 defaults for what the table omits.
+    "paper": {"sac": {}, "train": {}},
+    # Wall-clock on one GPU (FastSAC / FastTD3 recipe: large batch, LayerNorm critics, observation
+    # normalisation, many parallel envs, a higher UTD per wall-second). Tuned in bench/RESULTS.md.
+    "fast": {"sac": {"batch_size": 4096, "critic_layer_norm": True, "obs_norm": True,
+                     "utd": 1 / 16, "learning_starts": 50_000, "actor_lr": 3e-4,
+                     "critic_lr": 3e-4},
+             "train": {"num_envs": 2048, "total_steps": 10_000_000}},
+    # A run that fits about ten minutes of this project's 2-core CPU (README's first command).
+    "cpu": {"sac": {"batch_size": 256, "buffer_size": 200_000, "obs_norm": True,
+                    "critic_layer_norm": True, "utd": 1 / 16, "learning_starts": 5_000},
+            "train": {"num_envs": 32, "total_steps": 120_000, "iters_per_chunk": 100,
+                      "eval_every": 40_000, "eval_episodes": 64, "checkpoint_every": 40_000}},
+}
+
+
+def preset(name: str, **overrides: dict[str, Any]) -> RunConfig:
+  """A RunConfig from a named preset, with per-section overrides ({'sac': {...}, ...})."""
+  if name not in PRESETS:
+    raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
+  sections = {}
+  for section, cls in (("env", EnvConfig), ("sac", SACConfig), ("train", TrainConfig)):
+    values = dict(PRESETS[name].get(section, {}))
+    values.update(overrides.get(section, {}))
+    sections[section] = cls(**values)
+  return RunConfig(**sections)

@@ -226,8 +226,17 @@ class AutoReset(Wrapper):
   def reset(self, rng: jax.Array) -> State:
     state = self.env.reset(rng)
     state.info["final_obs"] = state.obs
-    state.info["episode"] = dict(state.metrics)
+    state.info["episode"] = self._episode_summary(state)
     return state
+
+  @staticmethod
+  def _episode_summary(state: State) -> dict:
+    """Last-step metrics plus per-episode means of the summed quantities (`mean_*`)."""
+    out = dict(state.metrics)
+    if "sums" in state.info:
+      steps = jnp.maximum(state.info["step"], 1).astype(jnp.float32)
+      out.update({f"mean_{k}": v / steps for k, v in state.info["sums"].items()})
+    return out
 
   def step(self, state: State, action: jax.Array) -> State:
     state = self.env.step(state, action)
@@ -244,7 +253,7 @@ class AutoReset(Wrapper):
     new_info["truncation"] = keep["truncation"]
     new_info["terminated"] = keep["terminated"]
     new_info["final_obs"] = state.obs
-    new_info["episode"] = dict(state.metrics)
+    new_info["episode"] = self._episode_summary(state)
     return state.replace(
         pipeline_state=jax.tree.map(pick, fresh.pipeline_state, state.pipeline_state),
         obs=pick(fresh.obs, state.obs), info=new_info)

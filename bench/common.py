@@ -1,0 +1,47 @@
+"""Shared helpers for the benchmark scripts: device naming and results.csv rows."""
+
+from __future__ import annotations
+
+import csv
+import datetime
+import os
+import platform
+import shlex
+import sys
+
+import jax
+
+RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results.csv")
+COLUMNS = ("date", "device", "benchmark", "num_envs", "metric", "value", "command")
+
+
+def device_name() -> str:
+  """The accelerator's own name (e.g. 'NVIDIA H100 80GB HBM3'), or the CPU model."""
+  d = jax.devices()[0]
+  if d.platform != "cpu":
+    return d.device_kind
+  try:
+    with open("/proc/cpuinfo") as f:
+      for line in f:
+        if line.startswith("model name"):
+          return f"{line.split(':', 1)[1].strip()} ({os.cpu_count()} cores)"
+  except OSError:
+    pass
+  return platform.processor() or "cpu"
+
+
+def command_line() -> str:
+  return "python " + " ".join(shlex.quote(a) for a in sys.argv)
+
+
+def append_rows(rows, path: str = RESULTS) -> None:
+  """Appends (benchmark, num_envs, metric, value) rows, stamped with date, device and command."""
+  new = not os.path.exists(path)
+  date = datetime.date.today().isoformat()
+  dev, cmd = device_name(), command_line()
+  with open(path, "a", newline="") as f:
+    w = csv.writer(f)
+    if new:
+      w.writerow(COLUMNS)
+    for bench, n, metric, value in rows:
+      w.writerow([date, dev, bench, n, metric, f"{value:.6g}", cmd])

@@ -1,0 +1,66 @@
+"""Flax networks of SAC (paper Table I): tanh-squashed Gaussian actor and twin Q critics."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # keeps exp(log_std) in a numerically safe band
+
+
+class MLP(nn.Module):
+  hidden: Sequence[int]
+  out: int
+  layer_norm: bool = False
+
+  @nn.compact
+  def __call__(self, x):
+    for h in self.hidden:
+      x = nn.Dense(h)(x)
+      if self.layer_norm:
+        x = nn.LayerNorm()(x)
+      x = nn.relu(x)
+    return nn.Dense(self.out)(x)
+
+
+class Actor(nn.Module):
+  """s -> (mean, log_std) of a Gaussian whose samples are squashed by tanh into [-1, 1]."""
+
+  action_size: int
+  hidden: Sequence[int] = (256, 256)
+
+  @nn.compact
+  def __call__(self, obs):
+    out = MLP(self.hidden, 2 * self.action_size)(obs)
+    mean, log_std = jnp.split(out, 2, axis=-1)
+    return mean, jnp.clip(log_std, LOG_STD_MIN, LOG_STD_MAX)
+
+
+class TwinCritic(nn.Module):
+  """(s, a) -> Q values of two independent critics, shape (2, ...)."""
+
+  hidden: Sequence[int] = (256, 256)
+  layer_norm: bool = False
+
+  @nn.compact
+  def __call__(self, obs, action):
+    x = jnp.concatenate([obs, action], axis=-1)
+    q = [MLP(self.hidden, 1, self.layer_norm, name=f"q{i}")(x)[..., 0] for i in range(2)]
+    return jnp.stack(q)
+
+
+def sample_action(mean, log_std, key):
+  """Reparameterised tanh-Gaussian sample and its log-probability (change of variables)."""
+  std = jnp.exp(log_std)
+  u = mean + std * jax.random.normal(key, mean.shape)
+  logp = jnp.sum(-0.5 * ((u - mean) / std) ** 2 - log_std - 0.5 * jnp.log(2 * jnp.pi), axis=-1)
+  # log(1 - tanh(u)^2) written stably: 2 (log 2 - u - softplus(-2u)).
+  logp -= jnp.sum(2.0 * (jnp.log(2.0) - u - jax.nn.softplus(-2.0 * u)), axis=-1)
+  return jnp.tanh(u), logp
+
+
+def deterministic_action(mean):
+  return jnp.tanh(mean)

@@ -1,0 +1,139 @@
+"""Soft Actor-Critic: loss factories returning pure closures, and one pure update step.
+
+Follows brax's `sac/losses.py` shape: `make_losses(...)` builds closures over the networks and
+the config; `make_update(...)` returns `update(state, batch, key) -> (state, metrics)`, pure and
+jittable, to be scanned by the trainer. Observations arrive already normalised.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import optax
+
+from mjx_capture import networks
+from mjx_capture.config import SACConfig
+from mjx_capture.replay import Transition
+
+
+@flax.struct.dataclass
+class SACState:
+  actor_params: Any
+  critic_params: Any
+  target_critic_params: Any
+  log_alpha: jax.Array
+  actor_opt: Any
+  critic_opt: Any
+  alpha_opt: Any
+  updates: jax.Array  # gradient steps taken
+
+
+class Networks:
+  """The actor and twin critic modules of a config (no parameters: those live in SACState)."""
+
+  def __init__(self, cfg: SACConfig, obs_size: int, action_size: int):
+    self.obs_size, self.action_size = obs_size, action_size
+    self.actor = networks.Actor(action_size, tuple(cfg.actor_hidden))
+    self.critic = networks.TwinCritic(tuple(cfg.critic_hidden), cfg.critic_layer_norm)
+
+
+def _adam(lr: float, max_grad_norm: float):
+  opt = optax.adam(lr)
+  return optax.chain(optax.clip_by_global_norm(max_grad_norm), opt) if max_grad_norm > 0 else opt
+
+
+def make_optimizers(cfg: SACConfig):
+  return (_adam(cfg.actor_lr, cfg.max_grad_norm), _adam(cfg.critic_lr, cfg.max_grad_norm),
+          optax.adam(cfg.alpha_lr))
+
+
+def init(cfg: SACConfig, nets: Networks, key: jax.Array) -> SACState:
+  ka, kc = jax.random.split(key)
+  obs = jnp.zeros((1, nets.obs_size))
+  act = jnp.zeros((1, nets.action_size))
+  actor_params = nets.actor.init(ka, obs)
+  critic_params = nets.critic.init(kc, obs, act)
+  log_alpha = jnp.log(jnp.asarray(cfg.init_alpha, jnp.float32))
+  a_opt, c_opt, t_opt = make_optimizers(cfg)
+  return SACState(actor_params, critic_params, critic_params, log_alpha,
+                  a_opt.init(actor_params), c_opt.init(critic_params), t_opt.init(log_alpha),
+                  jnp.zeros((), jnp.int32))
+
+
+def make_losses(cfg: SACConfig, nets: Networks) -> tuple[Callable, Callable, Callable]:
+  """Critic, actor and temperature losses as pure functions of their own parameters."""
+  actor, critic = nets.actor, nets.critic
+
+  def policy(actor_params, obs, key):
+    mean, log_std = actor.apply(actor_params, obs)
+    return networks.sample_action(mean, log_std, key)
+
+  def critic_loss(critic_params, target_params, actor_params, alpha, batch: Transition, key):
+    next_a, next_logp = policy(actor_params, batch.next_obs, key)
+    q_next = jnp.min(critic.apply(target_params, batch.next_obs, next_a), axis=0)
+    v_next = q_next - alpha * next_logp
+    target = jax.lax.stop_gradient(batch.reward + cfg.gamma * batch.discount * v_next)
+    q = critic.apply(critic_params, batch.obs, batch.action)  # (2, B)
+    err = (q - target[None]) * batch.mask[None]
+    # SB3's form: 0.5 * sum over the two critics of their mean squared error.
+    loss = 0.5 * jnp.sum(jnp.mean(err ** 2, axis=1))
+    return loss, {"critic_loss": loss, "q_mean": jnp.mean(q), "target_q": jnp.mean(target)}
+
+  def actor_loss(actor_params, critic_params, alpha, batch: Transition, key):
+    a, logp = policy(actor_params, batch.obs, key)
+    q = jnp.min(critic.apply(critic_params, batch.obs, a), axis=0)
+    loss = jnp.mean(alpha * logp - q)
+    return loss, {"actor_loss": loss, "entropy": -jnp.mean(logp), "logp": logp}
+
+  def alpha_loss(log_alpha, logp):
+    loss = -jnp.mean(log_alpha * jax.lax.stop_gradient(logp + cfg.target_entropy))
+    return loss, {"alpha_loss": loss}
+
+  return critic_loss, actor_loss, alpha_loss
+
+
+def make_update(cfg: SACConfig, nets: Networks) -> Callable:
+  """update(state, batch, key) -> (state, metrics): one critic, actor, temperature and target
+  step (SB3's order: critics on the current temperature, then actor, then temperature)."""
+  critic_loss, actor_loss, alpha_loss = make_losses(cfg, nets)
+  a_opt, c_opt, t_opt = make_optimizers(cfg)
+
+  def update(state: SACState, batch: Transition, key: jax.Array):
+    kc, ka = jax.random.split(key)
+    alpha = jnp.exp(state.log_alpha)
+
+    (_, cm), cg = jax.value_and_grad(critic_loss, has_aux=True)(
+        state.critic_params, state.target_critic_params, state.actor_params, alpha, batch, kc)
+    c_upd, critic_opt = c_opt.update(cg, state.critic_opt, state.critic_params)
+    critic_params = optax.apply_updates(state.critic_params, c_upd)
+
+    (_, am), ag = jax.value_and_grad(actor_loss, has_aux=True)(
+        state.actor_params, critic_params, alpha, batch, ka)
+    a_upd, actor_opt = a_opt.update(ag, state.actor_opt, state.actor_params)
+    actor_params = optax.apply_updates(state.actor_params, a_upd)
+
+    (_, tm), tg = jax.value_and_grad(alpha_loss, has_aux=True)(state.log_alpha, am.pop("logp"))
+    t_upd, alpha_opt = t_opt.update(tg, state.alpha_opt, state.log_alpha)
+    log_alpha = optax.apply_updates(state.log_alpha, t_upd)
+
+    target = optax.incremental_update(critic_params, state.target_critic_params, cfg.tau)
+    new = SACState(actor_params, critic_params, target, log_alpha, actor_opt, critic_opt,
+                   alpha_opt, state.updates + 1)
+    return new, {**cm, **am, **tm, "alpha": alpha}
+
+  return update
+
+
+def make_policy(nets: Networks, deterministic: bool) -> Callable:
+  """policy(actor_params, obs, key) -> action in [-1, 1]."""
+
+  def policy(actor_params, obs, key):
+    mean, log_std = nets.actor.apply(actor_params, obs)
+    if deterministic:
+      return networks.deterministic_action(mean)
+    return networks.sample_action(mean, log_std, key)[0]
+
+  return policy
