@@ -26,12 +26,12 @@ def run_episodes(env: CaptureEnv, act: Callable, key: jax.Array, num_episodes: i
   """act(obs_batch) -> action_batch. Returns per-episode metrics (and, with `record`, the
   per-step trajectory of every env: gripper pose, target qpos, reward terms, touch)."""
   state = jax.vmap(env.reset)(jax.random.split(key, num_episodes))
-  ids = env.scene.ids
 
   def f(s, _):
     s = jax.vmap(env.step)(s, act(s.obs))
     out = None
     if record:
+      ids = env.scene.ids
       ps = s.pipeline_state
       out = {"mocap_pos": ps.mocap_pos[:, ids.mocap], "mocap_quat": ps.mocap_quat[:, ids.mocap],
              "qpos": ps.qpos, **{k: s.metrics[k] for k in ("total", "distance", "alignment",

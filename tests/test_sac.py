@@ -1,0 +1,128 @@
+"""SAC against analytic values on probe problems, a small learning task, and no re-tracing."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_capture import sac
+from mjx_capture.config import RunConfig, SACConfig, TrainConfig
+from mjx_capture.replay import Transition
+from mjx_capture.trainer import Trainer
+from probe_envs import PointReach
+
+# Temperature held (practically) fixed and tiny, so soft values equal plain values.
+PROBE = SACConfig(actor_hidden=(64, 64), critic_hidden=(64, 64), actor_lr=1e-3, critic_lr=1e-3,
+                  alpha_lr=1e-12, init_alpha=1e-4, gamma=0.9, tau=0.05, batch_size=256,
+                  buffer_size=256, target_entropy=-1.0)
+
+
+def _fit(make_batch, steps=1500, obs_size=1, action_size=1, cfg=PROBE):
+  nets = sac.Networks(cfg, obs_size, action_size)
+  update = sac.make_update(cfg, nets)
+
+  @jax.jit
+  def run(key):
+    k0, k1 = jax.random.split(key)
+    state = sac.init(cfg, nets, k0)
+
+    def f(s, k):
+      kb, ku = jax.random.split(k)
+      return update(s, make_batch(kb), ku)
+    return jax.lax.scan(f, state, jax.random.split(k1, steps))
+
+  state, metrics = run(jax.random.PRNGKey(0))
+  q = lambda o, a: nets.critic.apply(state.critic_params, jnp.asarray(o, jnp.float32),
+                                      jnp.asarray(a, jnp.float32))
+  return state, nets, q, metrics
+
+
+def _batch(obs, act, reward, next_obs, discount):
+  return Transition(obs, act, reward, next_obs, discount, jnp.ones_like(reward))
+
+
+def test_constant_reward_terminal():
+  def mk(k):
+    o = jax.random.uniform(k, (256, 1), minval=-1)
+    a = jax.random.uniform(jax.random.fold_in(k, 1), (256, 1), minval=-1)
+    return _batch(o, a, jnp.ones(256), o, jnp.zeros(256))
+  _, _, q, _ = _fit(mk)
+  grid = np.linspace(-1, 1, 9)[:, None]
+  np.testing.assert_allclose(np.asarray(q(grid, grid[::-1])), 1.0, atol=0.03)
+
+
+def test_reward_equals_observation():
+  def mk(k):
+    o = jax.random.uniform(k, (256, 1), minval=-1)
+    a = jax.random.uniform(jax.random.fold_in(k, 1), (256, 1), minval=-1)
+    return _batch(o, a, o[:, 0], o, jnp.zeros(256))
+  _, _, q, _ = _fit(mk, steps=2500)
+  grid = np.linspace(-0.9, 0.9, 7)[:, None]
+  np.testing.assert_allclose(np.asarray(q(grid, np.zeros_like(grid))), np.tile(grid[:, 0], (2, 1)), atol=0.05)
+
+
+def test_two_step_discounting():
+  """State 0 -> reward 0, then state 1 -> reward 1, terminal: Q(0) = gamma, Q(1) = 1."""
+  def mk(k):
+    o = jax.random.bernoulli(k, 0.5, (256, 1)).astype(jnp.float32)
+    a = jax.random.uniform(jax.random.fold_in(k, 1), (256, 1), minval=-1)
+    first = o[:, 0] == 0
+    return _batch(o, a, jnp.where(first, 0.0, 1.0), jnp.ones_like(o), jnp.where(first, 1.0, 0.0))
+  _, _, q, _ = _fit(mk, steps=3000)
+  a = np.zeros((1, 1))
+  np.testing.assert_allclose(np.asarray(q([[1.0]], a)), 1.0, atol=0.03)
+  np.testing.assert_allclose(np.asarray(q([[0.0]], a)), PROBE.gamma, atol=0.04)
+
+
+def test_action_dependent_reward_and_policy_optimum():
+  """Reward -(a - 0.5)^2, one step: Q(s, a) equals it and the actor's mean action -> 0.5."""
+  def mk(k):
+    o = jnp.zeros((256, 1))
+    a = jax.random.uniform(jax.random.fold_in(k, 1), (256, 1), minval=-1)
+    return _batch(o, a, -(a[:, 0] - 0.5) ** 2, o, jnp.zeros(256))
+  state, nets, q, _ = _fit(mk, steps=3000)
+  acts = np.linspace(-1, 1, 9)[:, None]
+  np.testing.assert_allclose(np.asarray(q(np.zeros_like(acts), acts)), np.tile(-(acts[:, 0] - 0.5) ** 2, (2, 1)), atol=0.05)
+  mean, _ = nets.actor.apply(state.actor_params, jnp.zeros((1, 1)))
+  assert abs(float(jnp.tanh(mean[0, 0])) - 0.5) < 0.1
+
+
+def test_temperature_tuning_moves_toward_target_entropy():
+  cfg = SACConfig(actor_hidden=(32,), critic_hidden=(32,), batch_size=64, buffer_size=64,
+                  alpha_lr=1e-2, target_entropy=-1.0)
+
+  def mk(k):
+    o = jnp.zeros((64, 1))
+    a = jax.random.uniform(k, (64, 1), minval=-1)
+    return _batch(o, a, jnp.zeros(64), o, jnp.zeros(64))
+  _, _, _, m = _fit(mk, steps=400, cfg=cfg)
+  # A zero reward leaves the max-entropy policy (entropy > target): alpha must shrink.
+  assert float(m["alpha"][-1]) < float(m["alpha"][0]) * 0.5
+
+
+@pytest.fixture(scope="module")
+def reach_trainer():
+  cfg = RunConfig(
+      sac=SACConfig(actor_hidden=(64, 64), critic_hidden=(64, 64), batch_size=128,
+                    buffer_size=20_000, utd=0.25, learning_starts=1000, actor_lr=1e-3,
+                    critic_lr=1e-3),
+      train=TrainConfig(num_envs=16, iters_per_chunk=125, total_steps=24_000))
+  return Trainer(cfg, PointReach())
+
+
+def test_sac_learns_point_reach_without_retracing(reach_trainer):
+  tr = reach_trainer
+  ts = tr.init(jax.random.PRNGKey(1))
+  key = jax.random.PRNGKey(7)
+  before = float(tr.evaluate(ts.sac.actor_params, ts.obs_stats, key, 64)["mean_total"].mean())
+  while int(ts.env_steps) < tr.cfg.train.total_steps:
+    ts, m = tr.train_chunk(ts)
+  after = float(tr.evaluate(ts.sac.actor_params, ts.obs_stats, key, 64)["mean_total"].mean())
+  assert tr.trace_count == 1, "train_chunk re-traced"
+  # 4 updates per iteration of 16 envs (utd 0.25), from the first iteration that ends at or
+  # beyond learning_starts: iterations 63 (1,008 transitions) to 1,500.
+  n, iters = tr.cfg.train.num_envs, tr.cfg.train.total_steps // tr.cfg.train.num_envs
+  first = -(-tr.cfg.sac.learning_starts // n)
+  assert int(ts.sac.updates) == (iters - first + 1) * 4
+  # Optimal mean per-step reward is ~0.9 (the first steps are spent reaching the origin).
+  assert before < 0.5 and after > 0.8, (before, after)

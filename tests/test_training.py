@@ -1,0 +1,179 @@
+"""train.py / eval.py end to end on the soft-capture env: logs, checkpoints, export, resume,
+kill-and-resume, refusals with clear messages, no re-tracing."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import jax
+import numpy as np
+import pytest
+
+from mjx_capture import checkpoint, runner
+from mjx_capture.config import preset
+from mjx_capture.env import CaptureEnv
+from mjx_capture.trainer import Trainer
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TINY_FLAGS = ["--preset=cpu", "--num_envs=4", "--iters_per_chunk=25", "--total_steps=300",
+              "--learning_starts=100", "--batch_size=32", "--buffer_size=1000", "--hidden=32,32",
+              "--eval_episodes=4", "--eval_every=200", "--checkpoint_every=100", "--progress=false"]
+
+
+def tiny_config(tactile=False):
+  return preset("cpu", env={"tactile": tactile},
+                sac={"learning_starts": 100, "batch_size": 32, "buffer_size": 1000,
+                     "actor_hidden": (32, 32), "critic_hidden": (32, 32)},
+                train={"num_envs": 4, "iters_per_chunk": 25, "total_steps": 300,
+                       "eval_episodes": 4, "eval_every": 200, "checkpoint_every": 100})
+
+
+def run_cli(script, *args, timeout=600):
+  env = dict(os.environ, PYTHONPATH=ROOT)
+  return subprocess.run([sys.executable, os.path.join(ROOT, script), *args], capture_output=True,
+                        text=True, timeout=timeout, env=env, cwd=ROOT)
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory):
+  d = str(tmp_path_factory.mktemp("full"))
+  summary = runner.train(tiny_config(), d, progress=False)
+  return d, summary
+
+
+def _params(policy_dir):
+  return jax.tree.leaves(checkpoint.load_policy(policy_dir).params)
+
+
+def test_short_run_writes_logs_checkpoint_and_policies(full_run):
+  d, summary = full_run
+  for f in ("config.json", "train.csv", "eval.csv", "policy_best/policy.json",
+            "policy_best/actor.msgpack", "policy_final/policy.json"):
+    assert os.path.exists(os.path.join(d, f)), f
+  assert any(f.startswith("events.") for f in os.listdir(d))
+  with open(os.path.join(d, "train.csv")) as f:
+    rows = list(csv.DictReader(f))
+  assert [int(r["env_steps"]) for r in rows] == [100, 200, 300]
+  assert float(rows[-1]["updates"]) > 0 and np.isfinite(float(rows[-1]["critic_loss"]))
+  assert checkpoint.latest_step(os.path.join(d, "checkpoints")) == 300
+  assert summary["episodes"] == 4 and 0 <= summary["success_rate"] <= 1
+  meta = checkpoint.load_policy(os.path.join(d, "policy_final")).meta
+  assert meta["obs_size"] == 39 and not meta["tactile"] and meta["trained_env_steps"] == 300
+  assert os.path.getsize(os.path.join(d, "policy_final", "actor.msgpack")) < 100_000
+
+
+def test_eval_cli_loads_the_exported_policy(full_run):
+  d, _ = full_run
+  r = run_cli("eval.py", f"--policy={d}/policy_final", "--episodes=8", "--seed=3", "--json")
+  assert r.returncode == 0, r.stderr
+  out = json.loads(r.stdout.strip().splitlines()[-1])
+  assert out["episodes"] == 8 and 0 <= out["success_rate"] <= 1 and "contact_rate" in out
+  r = run_cli("eval.py", f"--policy={d}/policy_final", "--episodes=8", "--target_speed_scale=2",
+              "--target_spin_deg=5", "--target_mass_range=1,10", "--obs_noise_scale=2")
+  assert r.returncode == 0, r.stderr
+  assert "success rate" in r.stdout and "95% CI" in r.stdout
+  r = run_cli("eval.py", f"--policy={d}/policy_final", "--tactile=true")
+  assert r.returncode == 2 and "non-tactile policy" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+  r = run_cli("eval.py", "--policy=/nonexistent/policy")
+  assert r.returncode == 2 and "not an exported policy" in r.stderr
+
+
+def test_resume_matches_uninterrupted_run(full_run, tmp_path):
+  d_full, _ = full_run
+  d = str(tmp_path / "resumed")
+  runner.train(tiny_config(), d, progress=False, max_chunks=1)
+  assert checkpoint.latest_step(os.path.join(d, "checkpoints")) == 100
+  runner.train(tiny_config(), d, resume=True, progress=False)
+  for a, b in zip(_params(f"{d_full}/policy_final"), _params(f"{d}/policy_final")):
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
+  with open(os.path.join(d, "train.csv")) as f:
+    assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100, 200, 300]
+
+
+def test_killed_process_resumes(full_run, tmp_path):
+  """SIGKILL a real train.py process after its first checkpoint, then resume to the same end."""
+  d_full, _ = full_run
+  d = str(tmp_path / "killed")
+  env = dict(os.environ, PYTHONPATH=ROOT)
+  p = subprocess.Popen([sys.executable, os.path.join(ROOT, "train.py"), *TINY_FLAGS,
+                        "--total_steps=100000", f"--logdir={d}"], env=env, cwd=ROOT,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+  deadline = time.time() + 300
+  while time.time() < deadline and checkpoint.latest_step(os.path.join(d, "checkpoints")) is None:
+    time.sleep(0.5)
+  p.send_signal(signal.SIGKILL)
+  p.wait()
+  step = checkpoint.latest_step(os.path.join(d, "checkpoints"))
+  assert step is not None and step < 100000
+  # Resume with the uninterrupted run's budget; total_steps may change on resume.
+  if step < 300:
+    r = run_cli("train.py", *TINY_FLAGS, "--resume", f"--logdir={d}")
+    assert r.returncode == 0, r.stderr
+    for a, b in zip(_params(f"{d_full}/policy_final"), _params(f"{d}/policy_final")):
+      np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
+
+
+def test_refusals_are_one_line_messages(full_run, tmp_path):
+  d, _ = full_run
+  r = run_cli("train.py", *TINY_FLAGS, f"--logdir={d}")
+  assert r.returncode == 2 and "--resume" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+  r = run_cli("train.py", "--num_envs=abc")
+  assert r.returncode == 2 and "num_envs" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+  r = run_cli("train.py", "--warp_speed=9")
+  assert r.returncode == 2 and "warp_speed" in r.stderr
+  r = run_cli("train.py", "--preset=turbo")
+  assert r.returncode == 2 and "unknown preset 'turbo'" in r.stderr
+  r = run_cli("train.py", "--gamma=1.5")
+  assert r.returncode == 2 and "gamma" in r.stderr
+  r = run_cli("train.py", *TINY_FLAGS, "--tactile=true", "--resume", f"--logdir={d}")
+  assert r.returncode == 2 and "different configuration" in r.stderr and "tactile" in r.stderr
+
+
+def test_corrupt_checkpoint_and_policy_are_refused(full_run, tmp_path):
+  import shutil
+  d_src, _ = full_run
+  d = str(tmp_path / "corrupt")
+  shutil.copytree(d_src, d)
+  latest = os.path.join(d, "checkpoints", "300")
+  for root, _, files in os.walk(latest):
+    for f in files:
+      path = os.path.join(root, f)
+      if os.path.getsize(path) > 1000:
+        with open(path, "r+b") as fh:
+          fh.seek(0)
+          fh.write(b"\x00garbage" * 64)
+  with pytest.raises(checkpoint.CheckpointError, match="corrupt|unreadable|does not match"):
+    runner.train(tiny_config(), d, resume=True, progress=False)
+  with open(os.path.join(d, "policy_final", "actor.msgpack"), "r+b") as fh:
+    fh.truncate(100)
+  with pytest.raises(checkpoint.CheckpointError, match="corrupt"):
+    checkpoint.load_policy(os.path.join(d, "policy_final"))
+  # A checkpoint restored into another run's state shape is refused by the manifest check.
+  other = Trainer(tiny_config(tactile=True), CaptureEnv(tiny_config(tactile=True).env))
+  with pytest.raises(checkpoint.CheckpointError, match="another config"):
+    checkpoint.restore(os.path.join(d_src, "checkpoints"), other.init(jax.random.PRNGKey(0)))
+
+
+def test_exact_cli_spelling_parses():
+  sys.path.insert(0, ROOT)
+  import train
+  train.FLAGS(["train.py", "--tactile=true", "--num_envs=512"])
+  try:
+    cfg = train.build_config()
+  finally:
+    train.FLAGS.unparse_flags()
+  assert cfg.env.tactile is True and cfg.train.num_envs == 512
+  assert cfg.sac.batch_size == 1024 and cfg.sac.gamma == 0.99 and cfg.sac.buffer_size == 1_000_000
+
+
+def test_train_chunk_traces_once_on_capture_env():
+  cfg = tiny_config()
+  tr = Trainer(cfg, CaptureEnv(cfg.env))
+  ts = tr.init(jax.random.PRNGKey(0))
+  for _ in range(3):
+    ts, _ = tr.train_chunk(ts)
+  assert tr.trace_count == 1
