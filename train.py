@@ -28,6 +28,7 @@ flags.DEFINE_integer("eval_episodes", None, "Randomised episodes per evaluation 
 flags.DEFINE_integer("checkpoint_every", None, "Env steps between checkpoints.")
 flags.DEFINE_integer("keep_checkpoints", None, "Checkpoints kept (oldest deleted).")
 flags.DEFINE_bool("checkpoint_buffer", None, "Store the replay buffer in checkpoints (exact resume).")
+flags.DEFINE_float("time_limit_s", None, "Wall-clock budget in seconds, compile included (0: none).")
 flags.DEFINE_integer("iters_per_chunk", None, "Iterations fused into one jitted chunk between logs.")
 flags.DEFINE_integer("batch_size", None, "SAC minibatch size (paper: 1024).")
 flags.DEFINE_integer("buffer_size", None, "Replay capacity in transitions (paper: 1,000,000).")
@@ -49,7 +50,7 @@ flags.DEFINE_bool("progress", True, "Show the progress line.")
 _SAC = ("batch_size", "buffer_size", "utd", "learning_starts", "actor_lr", "critic_lr", "alpha_lr",
         "init_alpha", "target_entropy", "gamma", "tau", "critic_layer_norm", "obs_norm", "max_grad_norm")
 _TRAIN = ("num_envs", "total_steps", "eval_every", "eval_episodes", "checkpoint_every",
-          "keep_checkpoints", "checkpoint_buffer", "iters_per_chunk")
+          "keep_checkpoints", "checkpoint_buffer", "iters_per_chunk", "time_limit_s")
 
 
 def build_config():

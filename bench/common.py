@@ -9,7 +9,12 @@ import platform
 import shlex
 import sys
 
+import time
+
 import jax
+import numpy as np
+
+from mjx_capture.env import AutoReset
 
 RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results.csv")
 COLUMNS = ("date", "device", "benchmark", "num_envs", "metric", "value", "command")
@@ -45,3 +50,30 @@ def append_rows(rows, path: str = RESULTS) -> None:
       w.writerow(COLUMNS)
     for bench, n, metric, value in rows:
       w.writerow([date, dev, bench, n, metric, f"{value:.6g}", cmd])
+
+
+def time_fn(fn, *args, repeats):
+  t0 = time.perf_counter()
+  jax.block_until_ready(fn(*args))
+  compile_s = time.perf_counter() - t0
+  times = []
+  for _ in range(repeats):
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    times.append(time.perf_counter() - t0)
+  return compile_s, float(np.median(times))
+
+
+def env_rollout(env, n, steps):
+  benv = AutoReset(env)
+  reset = jax.jit(jax.vmap(benv.reset))
+
+  @jax.jit
+  def run(s, key):
+    def f(s, k):
+      a = jax.random.uniform(k, (n, 6), minval=-1.0)
+      s = jax.vmap(benv.step)(s, a)
+      return s, s.reward.mean()
+    return jax.lax.scan(f, s, jax.random.split(key, steps))
+
+  return run, reset(jax.random.split(jax.random.PRNGKey(0), n))

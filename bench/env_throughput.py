@@ -13,19 +13,17 @@ from __future__ import annotations
 
 import os
 import sys
-import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
 from absl import app, flags  # noqa: E402
 from mujoco import mjx  # noqa: E402
 
 from bench import common  # noqa: E402
 from mjx_capture.config import EnvConfig  # noqa: E402
-from mjx_capture.env import AutoReset, CaptureEnv  # noqa: E402
+from mjx_capture.env import CaptureEnv  # noqa: E402
 
 FLAGS = flags.FLAGS
 flags.DEFINE_list("num_envs", ["16", "64", "256"], "Batch sizes to sweep.")
@@ -34,33 +32,6 @@ flags.DEFINE_integer("repeats", 3, "Timed calls per setting; the median is repor
 flags.DEFINE_bool("variants", False, "Also time physics-only and condim-1 variants.")
 flags.DEFINE_bool("tactile", True, "Tactile observation (40-D).")
 flags.DEFINE_string("out", common.RESULTS, "CSV to append rows to ('' = do not write).")
-
-
-def _time(fn, *args, repeats):
-  t0 = time.perf_counter()
-  jax.block_until_ready(fn(*args))
-  compile_s = time.perf_counter() - t0
-  times = []
-  for _ in range(repeats):
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    times.append(time.perf_counter() - t0)
-  return compile_s, float(np.median(times))
-
-
-def env_rollout(env, n, steps):
-  benv = AutoReset(env)
-  reset = jax.jit(jax.vmap(benv.reset))
-
-  @jax.jit
-  def run(s, key):
-    def f(s, k):
-      a = jax.random.uniform(k, (n, 6), minval=-1.0)
-      s = jax.vmap(benv.step)(s, a)
-      return s, s.reward.mean()
-    return jax.lax.scan(f, s, jax.random.split(key, steps))
-
-  return run, reset(jax.random.split(jax.random.PRNGKey(0), n))
 
 
 def physics_rollout(env, n, steps):
@@ -84,16 +55,16 @@ def main(_):
   rows = []
   cfg = EnvConfig(tactile=FLAGS.tactile)
   env = CaptureEnv(cfg)
-  settings = [("env_step", env, env_rollout)]
+  settings = [("env_step", env, common.env_rollout)]
   if FLAGS.variants:
     settings += [("physics_only", env, physics_rollout),
-                 ("env_step_condim1", CaptureEnv(cfg.replace(condim=1)), env_rollout)]
+                 ("env_step_condim1", CaptureEnv(cfg.replace(condim=1)), common.env_rollout)]
   print(f"device: {common.device_name()}  jax {jax.__version__}")
   print(f"{'benchmark':<18} {'num_envs':>8} {'compile_s':>9} {'steps/s':>12}")
   for n in map(int, FLAGS.num_envs):
     for name, e, make in settings:
       run, s0 = make(e, n, FLAGS.steps)
-      compile_s, t = _time(run, s0, jax.random.PRNGKey(1), repeats=FLAGS.repeats)
+      compile_s, t = common.time_fn(run, s0, jax.random.PRNGKey(1), repeats=FLAGS.repeats)
       sps = n * FLAGS.steps / t
       print(f"{name:<18} {n:>8} {compile_s:>9.1f} {sps:>12,.0f}", flush=True)
       rows += [(f"env_throughput/{name}", n, "steps_per_s", sps),

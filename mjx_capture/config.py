@@ -299,6 +299,9 @@ class TrainConfig:
   keep_checkpoints: int = 3
   checkpoint_buffer: bool = True
   """Include the replay buffer in checkpoints (needed for an exact resume)."""
+  time_limit_s: float = 0.0
+  """Wall-clock budget of the run, compile included; when reached the run ends as if its step
+  budget were spent (final evaluation, export, checkpoint). 0 = no limit."""
 
   def __post_init__(self):
     _check(self.num_envs >= 1, f"num_envs must be >= 1, got {self.num_envs}")
@@ -308,6 +311,7 @@ class TrainConfig:
     _check(self.eval_episodes >= 1, "eval_episodes must be >= 1")
     _check(self.checkpoint_every >= 0, "checkpoint_every must be >= 0")
     _check(self.keep_checkpoints >= 1, "keep_checkpoints must be >= 1")
+    _check(self.time_limit_s >= 0, "time_limit_s must be >= 0")
 
   @property
   def steps_per_chunk(self) -> int:
@@ -336,10 +340,12 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "paper": {"sac": {}, "train": {}},
     # Wall-clock on one GPU (FastSAC / FastTD3 recipe: large batch, LayerNorm critics, observation
     # normalisation, many parallel envs, a higher UTD per wall-second). Tuned in bench/RESULTS.md.
-    "fast": {"sac": {"batch_size": 4096, "critic_layer_norm": True, "obs_norm": True,
-                     "utd": 1 / 16, "learning_starts": 50_000, "actor_lr": 3e-4,
-                     "critic_lr": 3e-4},
-             "train": {"num_envs": 2048, "total_steps": 10_000_000}},
+    # Few, very large updates per iteration: 8 updates of 8192 per 2048 transitions.
+    "fast": {"sac": {"batch_size": 8192, "critic_layer_norm": True, "obs_norm": True,
+                     "utd": 1 / 256, "learning_starts": 100_000, "buffer_size": 2_000_000},
+             "train": {"num_envs": 2048, "total_steps": 50_000_000, "iters_per_chunk": 50,
+                       "eval_every": 2_000_000, "eval_episodes": 1000,
+                       "checkpoint_every": 10_000_000}},
     # A run that fits about ten minutes of this project's 2-core CPU (README's first command).
     "cpu": {"sac": {"batch_size": 256, "buffer_size": 200_000, "obs_norm": True,
                     "critic_layer_norm": True, "utd": 1 / 16, "learning_starts": 5_000},

@@ -133,7 +133,8 @@ def _host(metrics: dict) -> dict:
 
 def _same_run(saved: dict, current: dict) -> list[str]:
   """Config differences that forbid resuming (the step budget and schedule may change)."""
-  allowed = {"total_steps", "eval_every", "eval_episodes", "checkpoint_every", "keep_checkpoints"}
+  allowed = {"total_steps", "eval_every", "eval_episodes", "checkpoint_every", "keep_checkpoints",
+             "time_limit_s"}
   diffs = []
   for section in ("env", "sac", "train"):
     a, b = saved.get(section, {}), current.get(section, {})
@@ -234,7 +235,8 @@ def train(cfg: RunConfig, logdir: str, resume: bool = False, progress: bool = Tr
       tb.write("train", steps, row)
       prog.show(steps, sps, m, last_eval)
       chunks += 1
-      done = steps >= tc.total_steps
+      out_of_time = tc.time_limit_s > 0 and time.perf_counter() - t_start >= tc.time_limit_s
+      done = steps >= tc.total_steps or out_of_time
       if tc.eval_every and (steps - max(last_eval_at, 0) >= tc.eval_every) and not done:
         last_eval = evaluate(ts, steps)["success_rate"]
         last_eval_at = steps
@@ -245,6 +247,9 @@ def train(cfg: RunConfig, logdir: str, resume: bool = False, progress: bool = Tr
         save(ts)
         prog.note(f"stopped after {chunks} chunk(s) at {steps:,} steps (checkpoint saved)")
         return {}
+      if out_of_time:
+        prog.note(f"time limit of {tc.time_limit_s:.0f} s reached at {steps:,} env steps")
+        break
   except KeyboardInterrupt:
     save(ts)
     prog.note(f"interrupted: checkpoint saved at {int(ts.env_steps):,} env steps; "

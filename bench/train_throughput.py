@@ -1,0 +1,89 @@
+"""Training throughput: env steps/s and gradient updates/s of the full SAC loop, per num_envs.
+
+  python bench/train_throughput.py --num_envs 512,2048 --preset paper [--chunks 3] [--iters 50]
+
+Each setting builds the trainer of the preset (learning from the first iteration, so every timed
+chunk includes its updates), compiles one chunk (reported apart), then times `--chunks` chunks
+of `--iters` iterations and reports the median. The bare environment's steps/s at the same
+num_envs (bench/env_throughput.py) is the reference: the issue's target is training >= 50% of it.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+from absl import app, flags  # noqa: E402
+
+from bench import common  # noqa: E402
+from mjx_capture.config import preset  # noqa: E402
+from mjx_capture.env import CaptureEnv  # noqa: E402
+from mjx_capture.trainer import Trainer  # noqa: E402
+
+FLAGS = flags.FLAGS
+flags.DEFINE_list("num_envs", ["32"], "Batch sizes to sweep.")
+flags.DEFINE_string("preset", "paper", "Trainer preset.")
+flags.DEFINE_integer("iters", 50, "Iterations per timed chunk.")
+flags.DEFINE_integer("chunks", 3, "Timed chunks; the median is reported.")
+flags.DEFINE_integer("batch_size", None, "Override the preset's batch size.")
+flags.DEFINE_float("utd", None, "Override the preset's update-to-data ratio.")
+flags.DEFINE_integer("buffer_size", None, "Override the preset's replay capacity.")
+flags.DEFINE_bool("tactile", True, "Tactile observation.")
+flags.DEFINE_bool("bare_env", True, "Also time the bare env at the same num_envs, same call.")
+flags.DEFINE_string("out", common.RESULTS, "CSV to append rows to ('' = do not write).")
+
+
+def main(_):
+  rows = []
+  print(f"device: {common.device_name()}  jax {jax.__version__}  preset {FLAGS.preset}")
+  print(f"{'num_envs':>8} {'compile_s':>9} {'train steps/s':>14} {'updates/s':>10} {'bare env steps/s':>17} {'ratio':>6}")
+  for n in map(int, FLAGS.num_envs):
+    sac = {"learning_starts": 0}
+    for k in ("batch_size", "utd", "buffer_size"):
+      if getattr(FLAGS, k) is not None:
+        sac[k] = getattr(FLAGS, k)
+    cfg = preset(FLAGS.preset, env={"tactile": FLAGS.tactile}, sac=sac,
+                 train={"num_envs": n, "iters_per_chunk": FLAGS.iters})
+    env = CaptureEnv(cfg.env)
+    tr = Trainer(cfg, env)
+    ts = tr.init(jax.random.PRNGKey(0))
+    t0 = time.perf_counter()
+    ts, m = tr.train_chunk(ts)
+    jax.block_until_ready(m)
+    compile_s = time.perf_counter() - t0
+    times, upd = [], []
+    for _ in range(FLAGS.chunks):
+      u0 = int(ts.sac.updates)
+      t0 = time.perf_counter()
+      ts, m = tr.train_chunk(ts)
+      jax.block_until_ready(m)
+      times.append(time.perf_counter() - t0)
+      upd.append(int(ts.sac.updates) - u0)
+    t = float(np.median(times))
+    sps = n * FLAGS.iters / t
+    ups = float(np.median(upd)) / t
+    bare = float("nan")
+    if FLAGS.bare_env:
+      run, s0 = common.env_rollout(env, n, FLAGS.iters)
+      _, tb = common.time_fn(run, s0, jax.random.PRNGKey(1), repeats=FLAGS.chunks)
+      bare = n * FLAGS.iters / tb
+    print(f"{n:>8} {compile_s:>9.1f} {sps:>14,.0f} {ups:>10,.0f} {bare:>17,.0f} {sps / bare:>6.2f}", flush=True)
+    name = f"train_throughput/{FLAGS.preset}"
+    rows += [(name, n, "env_steps_per_s", sps), (name, n, "updates_per_s", ups),
+             (name, n, "compile_s", compile_s), (name, n, "utd", tr.effective_utd),
+             (name, n, "batch_size", cfg.sac.batch_size)]
+    if FLAGS.bare_env:
+      rows += [(name, n, "bare_env_steps_per_s", bare), (name, n, "train_over_bare", sps / bare)]
+    del ts
+  if FLAGS.out:
+    common.append_rows(rows, FLAGS.out)
+    print(f"appended {len(rows)} rows to {FLAGS.out}")
+
+
+if __name__ == "__main__":
+  app.run(main)
