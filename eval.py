@@ -22,7 +22,7 @@ flags.DEFINE_integer("seed", 0, "Seed of the episodes' randomisation.")
 flags.DEFINE_bool("json", False, "Print one JSON object instead of the table.")
 flags.DEFINE_string("video", None, "Render episodes off-screen to this .mp4 (or .gif).")
 flags.DEFINE_integer("video_episodes", 1, "How many episodes the video shows (one after another).")
-flags.DEFINE_string("camera", "side", "Camera of the video: side or behind.")
+flags.DEFINE_string("camera", "track", "Camera of the video: track (follows the pair), side or behind.")
 flags.DEFINE_enum("tactile", None, ["true", "false"], "Expected observation layout; refused if the policy differs.")
 flags.DEFINE_float("target_speed_scale", 1.0, "Scale the target's start linear speed range (OOD: 2).")
 flags.DEFINE_float("target_spin_deg", None, "Target start spin up to this rate, deg/s (OOD: 5).")
@@ -99,5 +99,6 @@ if __name__ == "__main__":
   from mjx_capture import cli
   from mjx_capture.checkpoint import CheckpointError
 
+  cli.xla_workarounds()
   cli.parse(sys.argv, "eval.py")
   cli.guarded(main, "eval.py", (CheckpointError, ValueError, RuntimeError))

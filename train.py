@@ -91,5 +91,6 @@ class _Refused(RuntimeError):
 if __name__ == "__main__":
   from mjx_capture import cli
 
+  cli.xla_workarounds()
   cli.parse(sys.argv, "train.py")
   cli.guarded(main, "train.py", (_Refused, ValueError))

@@ -10,6 +10,23 @@ from absl import flags
 from mjx_capture.config import ConfigError
 
 EXIT_USAGE = 2
+_JAX010_CPU_FLAG = "--xla_cpu_enable_concurrency_optimized_scheduler=false"
+
+
+def xla_workarounds() -> None:
+  """Call before jax is imported. jax 0.10.x (the newest on Python 3.11) can deadlock a vmapped
+  MJX loop on the CPU at >= 128 envs unless this scheduler is off (shared/cpu-notes.md); later
+  XLA releases do not need it, and an unknown flag would abort them, so it is version-gated."""
+  import os
+  from importlib import metadata
+
+  try:
+    version = metadata.version("jax")
+  except metadata.PackageNotFoundError:
+    return
+  flags_now = os.environ.get("XLA_FLAGS", "")
+  if version.startswith("0.10.") and _JAX010_CPU_FLAG not in flags_now:
+    os.environ["XLA_FLAGS"] = (flags_now + " " + _JAX010_CPU_FLAG).strip()
 
 
 def fail(msg: str, prog: str) -> None:

@@ -65,8 +65,10 @@ def renderer(model, height: int = 360, width: int = 480):
 
 
 def render_frames(env: CaptureEnv, traj: dict, episode: int = 0, every: int = 4,
-                  camera: str = "side", height: int = 360, width: int = 480) -> list[np.ndarray]:
-  """Frames of one recorded episode (see run_episodes(record=True)), every `every` steps."""
+                  camera: str = "track", height: int = 360, width: int = 480) -> list[np.ndarray]:
+  """Frames of one recorded episode (see run_episodes(record=True)), every `every` steps.
+  camera: a named camera of the scene ('side', 'behind'), or 'track', which follows the midpoint
+  of gripper and target from the side."""
   import mujoco
 
   m = env.scene.mj_model
@@ -79,7 +81,15 @@ def render_frames(env: CaptureEnv, traj: dict, episode: int = 0, every: int = 4,
     d.mocap_pos[mocap] = np.asarray(traj["mocap_pos"][t, episode])
     d.mocap_quat[mocap] = np.asarray(traj["mocap_quat"][t, episode])
     mujoco.mj_forward(m, d)
-    r.update_scene(d, camera=camera)
+    if camera == "track":
+      cam = mujoco.MjvCamera()
+      g, t_ = d.mocap_pos[mocap], d.qpos[:3]
+      cam.lookat[:] = 0.5 * (g + t_)
+      cam.distance = max(0.45, 1.3 * float(np.linalg.norm(g - t_)))
+      cam.azimuth, cam.elevation = 150.0, -25.0
+      r.update_scene(d, camera=cam)
+    else:
+      r.update_scene(d, camera=camera)
     frames.append(r.render().copy())
   r.close()
   return frames

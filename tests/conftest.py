@@ -9,6 +9,10 @@ _CACHE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _CACHE)
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
 
+from mjx_capture import cli  # noqa: E402  (imports no jax)
+
+cli.xla_workarounds()
+
 import jax  # noqa: E402
 import pytest  # noqa: E402
 
