@@ -12,10 +12,10 @@ nvidia-smi --query-gpu=name,memory.total,clocks.sm,clocks.max.sm --format=csv | 
 run() { echo "+ $*" | tee -a "$LOG"; "$@" 2>&1 | grep -v -E "^I[0-9]{4}|warp" | tee -a "$LOG"; }
 for stage in "$@"; do
   case $stage in
-    env) run python3 bench/env_throughput.py --num_envs 512,2048,8192,16384,32768 --steps 200 --out "$OUT/results.csv" ;;
+    env) run python3 bench/env_throughput.py --num_envs 512,2048,8192,16384 --steps 200 --out "$OUT/results.csv" ;;
     variants) run python3 bench/env_throughput.py --num_envs 8192 --steps 200 --variants --out "$OUT/results.csv" ;;
     train) run python3 bench/train_throughput.py --num_envs 512,2048 --preset paper --iters 50 --out "$OUT/results.csv" ;;
-    trainfast) run python3 bench/train_throughput.py --num_envs 2048,8192 --preset fast --iters 20 --out "$OUT/results.csv" ;;
+    trainfast) run python3 bench/train_throughput.py --num_envs 2048 --preset fast --iters 20 --out "$OUT/results.csv" ;;
     run:*)  # run:NAME:SECONDS:extra,flags,comma,separated
       IFS=: read -r _ name secs extra <<< "$stage"
       run python3 train.py --logdir=/tmp/runs/$name --time_limit_s=$secs ${extra//,/ } ;;

@@ -91,12 +91,18 @@ def test_truncation_at_episode_length_with_final_obs(default_env):
     s = env.reset(key)
 
     def f(s, _):
+      raw = env.env.step(s, jnp.zeros(6))  # what the unwrapped env returns this step
       s = env.step(s, jnp.zeros(6))
-      return s, (s.done, s.info["truncation"], s.info["terminated"], s.info["step"])
+      return s, (s.done, s.info["truncation"], s.info["terminated"], s.info["step"],
+                 raw.obs, s.info["final_obs"], s.obs)
     return jax.lax.scan(f, s, None, n_steps + 3)
 
-  s, (done, trunc, term, step) = run(jax.random.PRNGKey(0))
+  s, (done, trunc, term, step, raw_obs, final_obs, obs) = run(jax.random.PRNGKey(0))
   done, trunc, term, step = map(np.asarray, (done, trunc, term, step))
+  t = n_steps - 1
+  # At truncation the learner sees the true last observation, the env already the next start.
+  np.testing.assert_array_equal(np.asarray(final_obs[t]), np.asarray(raw_obs[t]))
+  assert np.abs(np.asarray(obs[t]) - np.asarray(final_obs[t])).max() > 1e-2
   assert done[n_steps - 1] == 1 and trunc[n_steps - 1] == 1 and done[:n_steps - 1].max() == 0
   assert term.max() == 0
   assert step[n_steps - 1] == 0 and step[n_steps] == 1  # reset in place, then continues

@@ -60,6 +60,8 @@ def test_short_run_writes_logs_checkpoint_and_policies(full_run):
   assert [int(r["env_steps"]) for r in rows] == [100, 200, 300]
   assert float(rows[-1]["updates"]) > 0 and np.isfinite(float(rows[-1]["critic_loss"]))
   assert checkpoint.latest_step(os.path.join(d, "checkpoints")) == 300
+  kept = sorted(int(x) for x in os.listdir(os.path.join(d, "checkpoints")) if x.isdigit())
+  assert kept == [100, 200, 300]  # checkpoint_every=100, keep_checkpoints=3 (cpu preset)
   assert summary["episodes"] == 4 and 0 <= summary["success_rate"] <= 1
   meta = checkpoint.load_policy(os.path.join(d, "policy_final")).meta
   assert meta["obs_size"] == 39 and not meta["tactile"] and meta["trained_env_steps"] == 300
@@ -99,14 +101,19 @@ def test_killed_process_resumes(full_run, tmp_path):
   d_full, _ = full_run
   d = str(tmp_path / "killed")
   env = dict(os.environ, PYTHONPATH=ROOT)
+  log = open(tmp_path / "stdout.txt", "w")
   p = subprocess.Popen([sys.executable, os.path.join(ROOT, "train.py"), *TINY_FLAGS,
-                        "--total_steps=100000", f"--logdir={d}"], env=env, cwd=ROOT,
-                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                        "--total_steps=100000", f"--logdir={d}", "--progress=true"], env=env,
+                       cwd=ROOT, stdout=log, stderr=subprocess.DEVNULL)
   deadline = time.time() + 300
   while time.time() < deadline and checkpoint.latest_step(os.path.join(d, "checkpoints")) is None:
     time.sleep(0.5)
+  time.sleep(1.0)
   p.send_signal(signal.SIGKILL)
   p.wait()
+  log.close()
+  shown = (tmp_path / "stdout.txt").read_text()
+  assert "steps/s" in shown and "ETA" in shown and "train success" in shown  # the progress line
   step = checkpoint.latest_step(os.path.join(d, "checkpoints"))
   assert step is not None and step < 100000
   # Resume with the uninterrupted run's budget; total_steps may change on resume.
@@ -177,3 +184,31 @@ def test_train_chunk_traces_once_on_capture_env():
   for _ in range(3):
     ts, _ = tr.train_chunk(ts)
   assert tr.trace_count == 1
+
+
+def test_eval_cli_renders_video(full_run, tmp_path):
+  from mjx_capture import evaluate
+  from mjx_capture.config import EnvConfig
+  try:
+    evaluate.renderer(CaptureEnv(EnvConfig()).scene.mj_model, 32, 32).close()
+  except RuntimeError as e:
+    pytest.skip(str(e))
+  d, _ = full_run
+  out = str(tmp_path / "episode.mp4")
+  r = run_cli("eval.py", f"--policy={d}/policy_final", "--episodes=2", f"--video={out}")
+  assert r.returncode == 0, r.stderr
+  assert os.path.getsize(out) > 10_000
+
+
+def test_replay_refuses_a_buffer_that_cannot_fit():
+  from mjx_capture import replay
+
+  class Device:
+    device_kind = "Fake GPU"
+
+    def memory_stats(self):
+      return {"bytes_limit": 2**30, "bytes_in_use": 0}
+
+  with pytest.raises(MemoryError, match="lower --buffer_size"):
+    replay.init(10_000_000, 40, 6, device=Device())
+  assert replay.capacity(replay.init(1000, 40, 6, device=Device())) == 1000
