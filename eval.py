@@ -41,7 +41,8 @@ def eval_env_config(base):
     try:
       lo, hi = (float(x) for x in FLAGS.target_mass_range)
     except ValueError:
-      raise ValueError(f"--target_mass_range must be two numbers lo,hi, got {','.join(FLAGS.target_mass_range)}") from None
+      got = ",".join(FLAGS.target_mass_range)
+      raise ValueError(f"--target_mass_range must be two numbers lo,hi, got {got}") from None
     changes["target_mass_range"] = (lo, hi)
   return base.replace(randomization=dataclasses.replace(r, **changes))
 
@@ -89,7 +90,8 @@ def main() -> int:
     print(f"contact rate      {s['contact_rate']:.4f} of steps; {s['episodes_with_contact']:.3f} of episodes touch")
     print(f"first success     step {s['first_success_step']:.1f} (mean over successful episodes)")
     print(f"longest streak    {s['longest_streak']:.1f} steps (mean)")
-    print("reward terms      " + "  ".join(f"{k} {s[k]:+.3f}" for k in ("distance", "alignment", "surrounding", "contact", "total")))
+    terms = ("distance", "alignment", "surrounding", "contact", "total")
+    print("reward terms      " + "  ".join(f"{k} {s[k]:+.3f}" for k in terms))
     if traj is not None:
       print(f"video             {FLAGS.video}")
   return 0

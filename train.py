@@ -16,7 +16,8 @@ from absl import flags
 
 FLAGS = flags.FLAGS
 flags.DEFINE_bool("tactile", False, "Observe the summed normal contact force (40-D state instead of 39-D).")
-flags.DEFINE_enum("obs_mode", "paper", ["paper", "rot6d"], "Observation layout: the paper's Euler angles, or rotation-matrix columns.")
+flags.DEFINE_enum("obs_mode", "paper", ["paper", "rot6d"],
+                  "Observation layout: the paper's Euler angles, or rotation-matrix columns.")
 flags.DEFINE_string("preset", "paper", "Hyperparameter preset: paper, fast or cpu.")
 flags.DEFINE_integer("num_envs", None, "Parallel environments (preset: paper 512, fast 2048, cpu 32).")
 flags.DEFINE_integer("seed", 0, "Random seed (training; evaluation uses a disjoint stream).")
@@ -54,7 +55,7 @@ _TRAIN = ("num_envs", "total_steps", "eval_every", "eval_episodes", "checkpoint_
 
 
 def build_config():
-  from mjx_capture.config import EnvConfig, PRESETS, preset
+  from mjx_capture.config import PRESETS, EnvConfig, preset
 
   sac = {k: getattr(FLAGS, k) for k in _SAC if getattr(FLAGS, k) is not None}
   if FLAGS.hidden is not None:

@@ -8,7 +8,6 @@ import os
 import platform
 import shlex
 import sys
-
 import time
 
 import jax

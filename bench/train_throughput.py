@@ -41,7 +41,8 @@ flags.DEFINE_string("out", common.RESULTS, "CSV to append rows to ('' = do not w
 def main(_):
   rows = []
   print(f"device: {common.device_name()}  jax {jax.__version__}  preset {FLAGS.preset}")
-  print(f"{'num_envs':>8} {'compile_s':>9} {'train steps/s':>14} {'updates/s':>10} {'bare env steps/s':>17} {'ratio':>6}")
+  print(f"{'num_envs':>8} {'compile_s':>9} {'train steps/s':>14} {'updates/s':>10} "
+        f"{'bare env steps/s':>17} {'ratio':>6}")
   for n in map(int, FLAGS.num_envs):
     sac = {"learning_starts": 0}
     for k in ("batch_size", "utd", "buffer_size"):

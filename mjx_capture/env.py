@@ -17,7 +17,6 @@ from typing import Any, Optional
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from brax.envs.base import Env, State, Wrapper
 from mujoco import mjx
 

@@ -4,12 +4,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from probe_envs import PointReach
 
 from mjx_capture import sac
 from mjx_capture.config import RunConfig, SACConfig, TrainConfig
 from mjx_capture.replay import Transition
 from mjx_capture.trainer import Trainer
-from probe_envs import PointReach
 
 # Temperature held (practically) fixed and tiny, so soft values equal plain values.
 PROBE = SACConfig(actor_hidden=(64, 64), critic_hidden=(64, 64), actor_lr=1e-3, critic_lr=1e-3,
@@ -82,7 +82,8 @@ def test_action_dependent_reward_and_policy_optimum():
     return _batch(o, a, -(a[:, 0] - 0.5) ** 2, o, jnp.zeros(256))
   state, nets, q, _ = _fit(mk, steps=3000)
   acts = np.linspace(-1, 1, 9)[:, None]
-  np.testing.assert_allclose(np.asarray(q(np.zeros_like(acts), acts)), np.tile(-(acts[:, 0] - 0.5) ** 2, (2, 1)), atol=0.05)
+  expected = np.tile(-(acts[:, 0] - 0.5) ** 2, (2, 1))
+  np.testing.assert_allclose(np.asarray(q(np.zeros_like(acts), acts)), expected, atol=0.05)
   mean, _ = nets.actor.apply(state.actor_params, jnp.zeros((1, 1)))
   assert abs(float(jnp.tanh(mean[0, 0])) - 0.5) < 0.1
 
