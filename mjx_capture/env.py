@@ -13,7 +13,7 @@ batch.
 
 from __future__ import annotations
 
-from typing import Any, Optional
+from typing import Optional
 
 import jax
 import jax.numpy as jnp
@@ -260,8 +260,3 @@ class AutoReset(Wrapper):
 
 def make_env(cfg: EnvConfig = EnvConfig(), scene: Optional[Scene] = None) -> CaptureEnv:
   return CaptureEnv(cfg, scene)
-
-
-def batched(fn: Any) -> Any:
-  """vmap at the edge: single-instance env function -> batched."""
-  return jax.vmap(fn)
