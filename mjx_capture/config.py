@@ -350,7 +350,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "cpu": {"sac": {"batch_size": 256, "buffer_size": 200_000, "obs_norm": True,
                     "critic_layer_norm": True, "utd": 1 / 16, "learning_starts": 5_000},
             "train": {"num_envs": 32, "total_steps": 600_000, "iters_per_chunk": 100,
-                      "eval_every": 200_000, "eval_episodes": 64, "checkpoint_every": 200_000}},
+                      "eval_every": 200_000, "eval_episodes": 256, "checkpoint_every": 200_000}},
 }
 
 
