@@ -19,6 +19,9 @@ for stage in "$@"; do
     run:*)  # run:NAME:SECONDS:extra,flags,comma,separated
       IFS=: read -r _ name secs extra <<< "$stage"
       run python3 train.py --logdir=/tmp/runs/$name --time_limit_s=$secs ${extra//,/ } ;;
+    seeds:*)  # seeds:NAME:SECONDS:extra,flags  (bench/train_seeds.py, several seeds in one program)
+      IFS=: read -r _ name secs extra <<< "$stage"
+      run python3 bench/train_seeds.py --out=/tmp/runs/$name --time_limit_s=$secs ${extra//,/ } ;;
   esac
 done
 cd /tmp/runs && tar czf "$OUT/runs.tar.gz" --exclude=checkpoints --exclude='events.*' . 2>/dev/null
