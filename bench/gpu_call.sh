@@ -23,6 +23,7 @@ for stage in "$@"; do
       IFS=: read -r _ name secs extra <<< "$stage"
       run python3 bench/train_seeds.py --out=/tmp/runs/$name --time_limit_s=$secs ${extra//,/ } ;;
   esac
+  # Re-pack after every stage, so a command stopped at its limit still returns what finished.
+  (cd /tmp/runs && tar czf "$OUT/runs.tar.gz" --exclude=checkpoints --exclude='events.*' . 2>/dev/null)
 done
-cd /tmp/runs && tar czf "$OUT/runs.tar.gz" --exclude=checkpoints --exclude='events.*' . 2>/dev/null
 ls -la "$OUT"
