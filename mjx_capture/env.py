@@ -195,7 +195,9 @@ class CaptureEnv(Env):
     truncated = (step >= cfg.episode_length) | bad
     obs = self._observe(k_obs, g_pos, g_quat, g_lin, g_ang, data, touch)
 
-    metrics = {t: named[t] for t in rewards.TERMS + ("distance_m", "angle_rad")}
+    # Start from the incoming metrics so keys added by wrappers (brax's EpisodeWrapper) persist.
+    metrics = dict(state.metrics)
+    metrics.update({t: named[t] for t in rewards.TERMS + ("distance_m", "angle_rad")})
     metrics.update(
         total=reward, touch=touch, in_contact=contact.astype(jnp.float32),
         enclosed=named["surrounding"], success=streak.success.astype(jnp.float32),

@@ -1,0 +1,101 @@
+"""The peer, side by side: brax's own SAC trainer on our environment, paper hyperparameters.
+
+  python bench/brax_peer.py --num_envs=512 --total_steps=2000000 [--tactile=true] [--out=runs/brax]
+
+brax 0.14.2 calls `jax.device_put_replicated`, removed in jax 0.10; a one-line stand-in that
+stacks the value per device is installed below (pmap accepts a stacked leading device axis).
+brax wraps the env in its own EpisodeWrapper / AutoResetWrapper: its auto-reset restarts every
+env from the *same* first state (no re-randomisation per episode) and our own step counter is
+not reset by it, so our env's internal truncation is disabled here (episode_length is brax's).
+The trained policy is then evaluated with our evaluator (fresh randomised episodes, same
+success rule), so the two trainers are compared on the same metric.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+from absl import app, flags  # noqa: E402
+
+from bench import common  # noqa: E402
+from mjx_capture import evaluate  # noqa: E402
+from mjx_capture.config import EnvConfig  # noqa: E402
+from mjx_capture.env import CaptureEnv  # noqa: E402
+from mjx_capture.runner import EVAL_SEED_OFFSET  # noqa: E402
+
+FLAGS = flags.FLAGS
+flags.DEFINE_bool("tactile", True, "Tactile observation.")
+flags.DEFINE_integer("num_envs", 512, "Parallel environments.")
+flags.DEFINE_integer("total_steps", 2_000_000, "Environment steps.")
+flags.DEFINE_integer("batch_size", 1024, "Minibatch (paper: 1024).")
+flags.DEFINE_float("utd", 0.25, "Gradient updates per transition (paper 'train freq 4').")
+flags.DEFINE_integer("buffer_size", 1_000_000, "Replay capacity (paper: 1M).")
+flags.DEFINE_integer("learning_starts", 10_000, "Replay prefill before learning.")
+flags.DEFINE_integer("num_evals", 2, "brax evaluations (their own metric, logged).")
+flags.DEFINE_integer("eval_episodes", 1000, "Our evaluation of the final policy.")
+flags.DEFINE_integer("seed", 0, "Seed.")
+flags.DEFINE_string("out", "", "Folder for result.json ('' = print only).")
+
+
+def _patch_jax_for_brax():
+  if not hasattr(jax, "device_put_replicated"):
+    def device_put_replicated(x, devices):
+      return jax.tree.map(lambda a: jax.device_put(jnp.stack([a] * len(devices))), x)
+    jax.device_put_replicated = device_put_replicated
+
+
+def main(_):
+  _patch_jax_for_brax()
+  from brax.training.agents.sac import networks as sac_networks
+  from brax.training.agents.sac import train as brax_sac
+
+  cfg = EnvConfig(tactile=FLAGS.tactile)
+  episode = cfg.episode_length
+  train_env = CaptureEnv(cfg.replace(episode_length=10**9))
+  updates_per_step = max(1, round(FLAGS.num_envs * FLAGS.utd))
+  log = []
+  t0 = time.perf_counter()
+
+  def progress(step, metrics):
+    log.append({"env_steps": int(step), "wall_s": time.perf_counter() - t0,
+                **{k: float(v) for k, v in metrics.items() if jnp.ndim(v) == 0}})
+    print(f"brax: {int(step):,} steps  {time.perf_counter() - t0:.0f} s  "
+          f"eval/episode_reward {float(metrics.get('eval/episode_reward', float('nan'))):.1f}", flush=True)
+
+  network_factory = functools.partial(sac_networks.make_sac_networks, hidden_layer_sizes=(256, 256))
+  make_policy, params, _ = brax_sac.train(
+      environment=train_env, num_timesteps=FLAGS.total_steps, episode_length=episode,
+      num_envs=FLAGS.num_envs, num_eval_envs=128, learning_rate=3e-4, discounting=0.99,
+      seed=FLAGS.seed, batch_size=FLAGS.batch_size, num_evals=FLAGS.num_evals,
+      normalize_observations=False, tau=0.005, min_replay_size=FLAGS.learning_starts,
+      max_replay_size=FLAGS.buffer_size, grad_updates_per_step=updates_per_step,
+      deterministic_eval=True, network_factory=network_factory, progress_fn=progress)
+  wall = time.perf_counter() - t0
+  policy = make_policy(params, deterministic=True)
+  env = CaptureEnv(cfg)
+  act = jax.vmap(lambda o: policy(o, jax.random.PRNGKey(0))[0])
+  per_ep = jax.jit(lambda k: evaluate.run_episodes(env, act, k, FLAGS.eval_episodes))(
+      jax.random.PRNGKey(FLAGS.seed + EVAL_SEED_OFFSET))
+  summary = evaluate.summarize(jax.device_get(per_ep))
+  result = {"trainer": "brax.training.agents.sac", "wall_s": wall, "env_steps": FLAGS.total_steps,
+            "env_steps_per_s": FLAGS.total_steps / wall, "updates_per_step": updates_per_step,
+            "eval": summary, "log": log, "device": common.device_name(), "command": common.command_line()}
+  print(f"brax SAC: {FLAGS.total_steps:,} steps in {wall:.0f} s ({FLAGS.total_steps / wall:,.0f} steps/s incl. "
+        f"compile and its evals); our evaluation: success {summary['success_rate']:.3f} "
+        f"[{summary['success_ci95'][0]:.3f}, {summary['success_ci95'][1]:.3f}]", flush=True)
+  if FLAGS.out:
+    os.makedirs(FLAGS.out, exist_ok=True)
+    with open(os.path.join(FLAGS.out, "result.json"), "w") as f:
+      json.dump(result, f, indent=2)
+
+
+if __name__ == "__main__":
+  app.run(main)
