@@ -22,6 +22,9 @@ for stage in "$@"; do
     seeds:*)  # seeds:NAME:SECONDS:extra,flags  (bench/train_seeds.py, several seeds in one program)
       IFS=: read -r _ name secs extra <<< "$stage"
       run python3 bench/train_seeds.py --out=/tmp/runs/$name --time_limit_s=$secs ${extra//,/ } ;;
+    brax:*)  # brax:NAME:STEPS:extra,flags  (bench/brax_peer.py, the peer trainer)
+      IFS=: read -r _ name steps extra <<< "$stage"
+      run python3 bench/brax_peer.py --out=/tmp/runs/$name --total_steps=$steps ${extra//,/ } ;;
   esac
   # Re-pack after every stage, so a command stopped at its limit still returns what finished.
   (cd /tmp/runs && tar czf "$OUT/runs.tar.gz" --exclude=checkpoints --exclude='events.*' . 2>/dev/null)
