@@ -1,0 +1,38 @@
+"""The shipped policies load and run on the CPU with eval.py's code; the tactile one still
+succeeds at its documented rate (policies/README.md) within a margin."""
+
+import json
+import os
+
+import pytest
+
+from mjx_capture import checkpoint, evaluate
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+EPISODES, SEED = 64, 0
+# 3 binomial standard deviations at p ~ 0.8 with 64 episodes: 3 * sqrt(0.8 * 0.2 / 64) = 0.15.
+MARGIN = 0.15
+
+
+def _evaluate(name):
+  path = os.path.join(ROOT, "policies", name)
+  if not os.path.exists(os.path.join(path, "policy.json")):
+    pytest.fail(f"no shipped policy at {path}")
+  policy = checkpoint.load_policy(path)
+  per_ep, _ = evaluate.evaluate_policy(policy, policy.env_cfg, EPISODES, SEED)
+  with open(os.path.join(path, "policy.json")) as f:
+    documented = json.load(f)["eval"]["success_rate"]
+  return policy, evaluate.summarize(per_ep), documented
+
+
+def test_shipped_tactile_policy_succeeds_at_documented_rate():
+  policy, s, documented = _evaluate("tactile")
+  assert policy.meta["tactile"] and policy.meta["obs_size"] == 40
+  assert s["episodes"] == EPISODES
+  assert s["success_rate"] >= documented - MARGIN, (s["success_rate"], documented)
+
+
+def test_shipped_no_tactile_policy_loads_and_runs():
+  policy, s, _ = _evaluate("no_tactile")
+  assert not policy.meta["tactile"] and policy.meta["obs_size"] == 39
+  assert s["episodes"] == EPISODES and 0.0 <= s["success_rate"] <= 1.0
