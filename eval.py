@@ -50,6 +50,9 @@ def eval_env_config(base):
 def main() -> int:
   import numpy as np
 
+  from mjx_capture import cli
+  if FLAGS.video:
+    cli.gl_defaults()  # before mujoco is imported
   from mjx_capture import checkpoint, evaluate
 
   if not FLAGS.policy:

@@ -34,6 +34,17 @@ def fail(msg: str, prog: str) -> None:
   sys.exit(EXIT_USAGE)
 
 
+def gl_defaults() -> None:
+  """Call before mujoco is imported, only when rendering: MuJoCo picks its GL backend at import.
+  Without a display, off-screen OSMesa (CPU) unless the user chose a backend (e.g. egl)."""
+  import os
+
+  if "MUJOCO_GL" not in os.environ and "DISPLAY" not in os.environ:
+    os.environ["MUJOCO_GL"] = "osmesa"
+  if os.environ.get("MUJOCO_GL") == "osmesa":
+    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+
+
 def parse(argv: list[str], prog: str) -> list[str]:
   """Parses absl flags; a bad or unknown flag exits with one line naming it."""
   try:

@@ -45,15 +45,9 @@ def run_episodes(env: CaptureEnv, act: Callable, key: jax.Array, num_episodes: i
   return (per_episode, traj) if record else per_episode
 
 
-def gl_backend_or_raise() -> None:
-  """MuJoCo's renderer needs an off-screen GL; say clearly what is missing instead of crashing."""
-  os.environ.setdefault("MUJOCO_GL", "osmesa" if "DISPLAY" not in os.environ else "glfw")
-  if os.environ["MUJOCO_GL"] == "osmesa":
-    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-
-
 def renderer(model, height: int = 360, width: int = 480):
-  gl_backend_or_raise()
+  """MuJoCo's off-screen renderer. Its GL backend is fixed when mujoco is first imported
+  (MUJOCO_GL; see cli.gl_defaults); if none works, say what is missing instead of crashing."""
   import mujoco
   try:
     return mujoco.Renderer(model, height=height, width=width)

@@ -187,15 +187,11 @@ def test_train_chunk_traces_once_on_capture_env():
 
 
 def test_eval_cli_renders_video(full_run, tmp_path):
-  from mjx_capture import evaluate
-  from mjx_capture.config import EnvConfig
-  try:
-    evaluate.renderer(CaptureEnv(EnvConfig()).scene.mj_model, 32, 32).close()
-  except RuntimeError as e:
-    pytest.skip(str(e))
   d, _ = full_run
   out = str(tmp_path / "episode.mp4")
   r = run_cli("eval.py", f"--policy={d}/policy_final", "--episodes=2", f"--video={out}")
+  if r.returncode == 2 and "off-screen rendering is unavailable" in r.stderr:
+    pytest.skip(r.stderr.strip())  # no OSMesa/EGL here: the message is the tested behaviour
   assert r.returncode == 0, r.stderr
   assert os.path.getsize(out) > 10_000
 
