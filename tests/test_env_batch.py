@@ -55,7 +55,7 @@ def test_vmap_equals_single_envs(default_env):
   keys = jax.random.split(jax.random.PRNGKey(4), N)
   acts = jax.random.uniform(jax.random.PRNGKey(5), (N, 6), minval=-1)
   bs = jax.jit(jax.vmap(env.step))(jax.jit(jax.vmap(env.reset))(keys), acts)
-  for i in range(0, N, 9):
+  for i in range(N):
     si = default_env.step(default_env.reset(keys[i]), acts[i])
     np.testing.assert_allclose(np.asarray(bs.obs[i]), np.asarray(si.obs), rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(float(bs.reward[i]), float(si.reward), atol=1e-5)
