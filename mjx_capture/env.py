@@ -259,6 +259,3 @@ class AutoReset(Wrapper):
         pipeline_state=jax.tree.map(pick, fresh.pipeline_state, state.pipeline_state),
         obs=pick(fresh.obs, state.obs), info=new_info)
 
-
-def make_env(cfg: EnvConfig = EnvConfig(), scene: Optional[Scene] = None) -> CaptureEnv:
-  return CaptureEnv(cfg, scene)

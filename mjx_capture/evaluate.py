@@ -100,11 +100,6 @@ def write_video(frames: list[np.ndarray], path: str, fps: int = 30) -> None:
       w.append_data(f)
 
 
-def policy_act_fn(policy) -> Callable:
-  """A batched deterministic act function from a checkpoint.LoadedPolicy."""
-  return lambda obs: policy.act(obs)
-
-
 def evaluate_policy(policy, env_cfg, episodes: int, seed: int, record: bool = False,
                     env: Optional[CaptureEnv] = None):
   """Plays `episodes` randomised episodes of an exported policy; returns per-episode metrics
@@ -113,7 +108,7 @@ def evaluate_policy(policy, env_cfg, episodes: int, seed: int, record: bool = Fa
   if env.observation_size != policy.meta["obs_size"]:
     raise ValueError(f"policy expects {policy.meta['obs_size']}-D observations, env gives "
                      f"{env.observation_size}-D")
-  run = jax.jit(lambda k: run_episodes(env, policy_act_fn(policy), k, episodes, record))
+  run = jax.jit(lambda k: run_episodes(env, policy.act, k, episodes, record))
   return jax.device_get(run(jax.random.PRNGKey(seed))), env
 
 
