@@ -248,13 +248,13 @@ class AutoReset(Wrapper):
     def pick(f, s):
       return jnp.where(done, f, s)
 
-    info = dict(state.info)
-    keep = {k: info.pop(k) for k in ("truncation", "terminated", "final_obs", "episode") if k in info}
-    new_info = jax.tree.map(pick, {k: fresh.info[k] for k in info}, info)
-    new_info["truncation"] = keep["truncation"]
-    new_info["terminated"] = keep["terminated"]
-    new_info["final_obs"] = state.obs
-    new_info["episode"] = self._episode_summary(state)
+    # Episode bookkeeping restarts with the fresh episode; the end-of-episode fields describe the
+    # episode that just finished.
+    own = ("truncation", "terminated", "final_obs", "episode")
+    carried = {k: v for k, v in state.info.items() if k not in own}
+    new_info = jax.tree.map(pick, {k: fresh.info[k] for k in carried}, carried)
+    new_info.update(truncation=state.info["truncation"], terminated=state.info["terminated"],
+                    final_obs=state.obs, episode=self._episode_summary(state))
     return state.replace(
         pipeline_state=jax.tree.map(pick, fresh.pipeline_state, state.pipeline_state),
         obs=pick(fresh.obs, state.obs), info=new_info)
