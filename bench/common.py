@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime
+import fcntl
 import os
 import platform
 import shlex
@@ -51,16 +53,45 @@ def append_rows(rows, path: str = RESULTS) -> None:
       w.writerow([date, dev, bench, n, metric, f"{value:.6g}", cmd])
 
 
-def time_fn(fn, *args, repeats):
-  t0 = time.perf_counter()
-  jax.block_until_ready(fn(*args))
-  compile_s = time.perf_counter() - t0
+@contextlib.contextmanager
+def timing_gate():
+  """Holds the file lock named by $BENCH_GATE (if set) while timing.
+
+  Lets several benchmark processes compile side by side on the host's cores while only one at a
+  time runs its timed part on the accelerator (bench/gpu_call.sh's `bench` stage); without the
+  variable this does nothing.
+  """
+  path = os.environ.get("BENCH_GATE")
+  if not path:
+    yield
+    return
+  with open(path, "a") as f:
+    fcntl.flock(f, fcntl.LOCK_EX)
+    try:
+      yield
+    finally:
+      fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def time_compiled(compiled, *args, repeats):
+  """Median seconds per call of a compiled program, after one warm-up call."""
+  jax.block_until_ready(compiled(*args))
   times = []
   for _ in range(repeats):
     t0 = time.perf_counter()
-    jax.block_until_ready(fn(*args))
+    jax.block_until_ready(compiled(*args))
     times.append(time.perf_counter() - t0)
-  return compile_s, float(np.median(times))
+  return float(np.median(times))
+
+
+def time_fn(fn, *args, repeats):
+  """(compile seconds, median seconds per call) of a jitted fn, compiled ahead of time so that
+  the compile never runs the program; the timed calls run inside `timing_gate`."""
+  t0 = time.perf_counter()
+  compiled = fn.lower(*args).compile()
+  compile_s = time.perf_counter() - t0
+  with timing_gate():
+    return compile_s, time_compiled(compiled, *args, repeats=repeats)
 
 
 def env_rollout(env, n, steps):

@@ -29,6 +29,7 @@ flags.DEFINE_list("num_envs", ["16", "64", "256"], "Batch sizes to sweep.")
 flags.DEFINE_integer("steps", 200, "Control steps per timed call (one lax.scan).")
 flags.DEFINE_integer("repeats", 3, "Timed calls per setting; the median is reported.")
 flags.DEFINE_bool("variants", False, "Also time physics-only and condim-1 variants.")
+flags.DEFINE_list("only", [], "Time only these settings (env_step, physics_only, env_step_condim1).")
 flags.DEFINE_bool("tactile", True, "Tactile observation (40-D).")
 flags.DEFINE_string("out", common.RESULTS, "CSV to append rows to ('' = do not write).")
 
@@ -58,6 +59,13 @@ def main(_):
   if FLAGS.variants:
     settings += [("physics_only", env, physics_rollout),
                  ("env_step_condim1", CaptureEnv(cfg.replace(condim=1)), common.env_rollout)]
+  if FLAGS.only:
+    settings = [("env_step", env, common.env_rollout), ("physics_only", env, physics_rollout),
+                ("env_step_condim1", CaptureEnv(cfg.replace(condim=1)), common.env_rollout)]
+    unknown = set(FLAGS.only) - {name for name, _, _ in settings}
+    if unknown:
+      raise app.UsageError(f"--only: unknown setting(s) {', '.join(sorted(unknown))}")
+    settings = [x for x in settings if x[0] in FLAGS.only]
   print(f"device: {common.device_name()}  jax {jax.__version__}")
   print(f"{'benchmark':<18} {'num_envs':>8} {'compile_s':>9} {'steps/s':>12}")
   for n in map(int, FLAGS.num_envs):

@@ -7,6 +7,11 @@ Writes <out>/curves.csv (per seed and chunk: env steps, wall-clock, training suc
 terms; evaluation success when one ran), <out>/final.json (final deterministic evaluation of
 every seed on --final_episodes episodes with 95% CIs) and <out>/seed<i>/ (exported policies, the
 same format as train.py's). No checkpoints: a run is meant to fit one device command.
+
+Per seed, the policy with the best periodic evaluation is kept (the last chunk is evaluated too)
+and exported as seed<i>/ ; the last policy goes to seed<i>_final/. Both are then evaluated on
+--final_episodes episodes drawn with a different key than the periodic (selecting) ones, so the
+reported rate is not biased by the selection.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import time
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from absl import app, flags  # noqa: E402
 
@@ -41,7 +47,12 @@ flags.DEFINE_float("time_limit_s", 240, "Wall-clock budget, compile included.")
 flags.DEFINE_integer("eval_every", 2_000_000, "Env steps (per seed) between evaluations.")
 flags.DEFINE_integer("eval_episodes", 256, "Episodes per seed in periodic evaluations.")
 flags.DEFINE_integer("final_episodes", 1000, "Episodes per seed in the final evaluation.")
-flags.DEFINE_list("sac", [], "SAC overrides as name=value, e.g. batch_size=4096,utd=0.01.")
+flags.DEFINE_float("threshold", 0.91, "Success rate whose first crossing (periodic eval) is reported.")
+flags.DEFINE_integer("batch_size", None, "SAC minibatch (default: the preset's).")
+flags.DEFINE_float("utd", None, "Updates per env transition (default: the preset's).")
+flags.DEFINE_integer("learning_starts", None, "Random-action transitions before learning.")
+flags.DEFINE_integer("buffer_size", None, "Replay capacity per seed.")
+flags.DEFINE_list("sac", [], "Other SAC overrides as name=value, e.g. tau=0.01,gamma=0.98.")
 flags.DEFINE_string("out", "runs/seeds", "Output folder.")
 
 
@@ -55,7 +66,10 @@ def _parse_overrides(items):
 
 def main(_):
   train = {k: getattr(FLAGS, k) for k in ("num_envs", "total_steps") if getattr(FLAGS, k)}
-  cfg = preset(FLAGS.preset, env={"tactile": FLAGS.tactile}, sac=_parse_overrides(FLAGS.sac), train=train)
+  sac = _parse_overrides(FLAGS.sac)
+  sac.update({k: getattr(FLAGS, k) for k in ("batch_size", "utd", "learning_starts", "buffer_size")
+              if getattr(FLAGS, k) is not None})
+  cfg = preset(FLAGS.preset, env={"tactile": FLAGS.tactile}, sac=sac, train=train)
   env = CaptureEnv(cfg.env)
   tr = Trainer(cfg, env)
   n_seeds = FLAGS.seeds
@@ -69,9 +83,15 @@ def main(_):
   chunk = jax.jit(jax.vmap(tr._train_chunk), donate_argnums=0)
   evaluate_seeds = jax.jit(jax.vmap(tr._evaluate, in_axes=(0, 0, None, None)), static_argnums=3)
   eval_key = jax.random.PRNGKey(FLAGS.seed + EVAL_SEED_OFFSET)
+  final_key = jax.random.PRNGKey(FLAGS.seed + 2 * EVAL_SEED_OFFSET)  # held out from selection
   curves = open(os.path.join(FLAGS.out, "curves.csv"), "w", newline="")
   writer = None
   next_eval = FLAGS.eval_every
+  # Copies: the chunk donates (and so deletes) the arrays of the state it is given.
+  best = {"score": np.full(n_seeds, -1.0), "params": jax.tree.map(jnp.copy, ts.sac.actor_params),
+          "stats": jax.tree.map(jnp.copy, ts.obs_stats),
+          "steps": np.zeros(n_seeds, int), "wall": np.zeros(n_seeds)}
+  first_cross = [None] * n_seeds  # (env steps, wall s) of the first periodic eval >= threshold
   print(f"{n_seeds} seeds x {cfg.train.num_envs} envs, tactile={FLAGS.tactile}, utd={tr.effective_utd:.4g}, "
         f"batch {cfg.sac.batch_size}, device {common.device_name()}", flush=True)
   while True:
@@ -82,9 +102,19 @@ def main(_):
     wall = time.perf_counter() - t_start
     ev = None
     out_of_time = wall >= FLAGS.time_limit_s or steps >= cfg.train.total_steps
-    if steps >= next_eval and not out_of_time:
+    if steps >= next_eval or out_of_time:
       ev = jax.device_get(evaluate_seeds(ts.sac.actor_params, ts.obs_stats, eval_key, FLAGS.eval_episodes))
-      next_eval += FLAGS.eval_every
+      next_eval = steps + FLAGS.eval_every
+      score = np.mean(ev["success"], axis=1)
+      better = score > best["score"]
+      pick = lambda new, old: jnp.where(better.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)  # noqa: E731
+      best["params"] = jax.tree.map(pick, ts.sac.actor_params, best["params"])
+      best["stats"] = jax.tree.map(pick, ts.obs_stats, best["stats"])
+      for i in np.flatnonzero(better):
+        best["score"][i], best["steps"][i], best["wall"][i] = score[i], steps, wall
+      for i in range(n_seeds):
+        if first_cross[i] is None and score[i] >= FLAGS.threshold:
+          first_cross[i] = (steps, wall)
     for i in range(n_seeds):
       row = {"seed": i, "env_steps": steps, "wall_s": round(wall, 2),
              "chunk_s": round(time.perf_counter() - t0, 3),
@@ -102,23 +132,37 @@ def main(_):
     if out_of_time:
       break
   train_wall = time.perf_counter() - t_start
-  ev = jax.device_get(evaluate_seeds(ts.sac.actor_params, ts.obs_stats, eval_key, FLAGS.final_episodes))
-  final = {"train_wall_s": train_wall, "env_steps_per_seed": steps, "seeds": []}
+  ev_best = jax.device_get(evaluate_seeds(best["params"], best["stats"], final_key, FLAGS.final_episodes))
+  ev_last = jax.device_get(evaluate_seeds(ts.sac.actor_params, ts.obs_stats, final_key, FLAGS.final_episodes))
+  final = {"train_wall_s": train_wall, "env_steps_per_seed": steps, "threshold": FLAGS.threshold,
+           "final_episodes": FLAGS.final_episodes, "seeds": []}
   for i in range(n_seeds):
-    s = evaluate.summarize({k: v[i] for k, v in ev.items()})
-    final["seeds"].append(s)
-    params = jax.tree.map(lambda x: x[i], ts.sac.actor_params)
-    stats = jax.tree.map(lambda x: x[i], ts.obs_stats)
-    checkpoint.export_policy(os.path.join(FLAGS.out, f"seed{i}"), params, stats, cfg.env,
-                             tuple(cfg.sac.actor_hidden), cfg.sac.obs_norm,
-                             extra={"trained_env_steps": steps, "eval": s, "train_wall_s": train_wall,
-                                    "command": common.command_line(), "device": common.device_name(),
-                                    "seed_index": i})
+    s_best = evaluate.summarize({k: v[i] for k, v in ev_best.items()})
+    s_last = evaluate.summarize({k: v[i] for k, v in ev_last.items()})
+    cross = first_cross[i]
+    final["seeds"].append({
+        **s_best, "selected_at_env_steps": int(best["steps"][i]), "selected_at_wall_s": float(best["wall"][i]),
+        "selection_eval_success": float(best["score"][i]), "last": s_last,
+        "threshold_env_steps": None if cross is None else cross[0],
+        "threshold_wall_s": None if cross is None else cross[1]})
+    for name, params, stats, summ, at in (
+        (f"seed{i}", best["params"], best["stats"], s_best, int(best["steps"][i])),
+        (f"seed{i}_final", ts.sac.actor_params, ts.obs_stats, s_last, steps)):
+      checkpoint.export_policy(os.path.join(FLAGS.out, name), jax.tree.map(lambda x: x[i], params),
+                               jax.tree.map(lambda x: x[i], stats), cfg.env,
+                               tuple(cfg.sac.actor_hidden), cfg.sac.obs_norm,
+                               extra={"trained_env_steps": at, "eval": summ, "train_wall_s": train_wall,
+                                      "command": common.command_line(), "device": common.device_name(),
+                                      "seed_index": i})
   with open(os.path.join(FLAGS.out, "final.json"), "w") as f:
     json.dump(final, f, indent=2)
-  print("final success per seed: " + " ".join(
-      f"{s['success_rate']:.3f} [{s['success_ci95'][0]:.3f}, {s['success_ci95'][1]:.3f}]" for s in final["seeds"])
+  print(f"held-out {FLAGS.final_episodes}-episode success per seed, best (last): " + " ".join(
+      f"{s['success_rate']:.3f} [{s['success_ci95'][0]:.3f}, {s['success_ci95'][1]:.3f}] "
+      f"({s['last']['success_rate']:.3f})" for s in final["seeds"])
       + f"  ({train_wall:.0f} s of training incl. compile)", flush=True)
+  print(f"first periodic eval >= {FLAGS.threshold}: " + ", ".join(
+      "never" if s["threshold_wall_s"] is None else f"{s['threshold_wall_s']:.0f} s / {s['threshold_env_steps']:,} steps"
+      for s in final["seeds"]), flush=True)
 
 
 if __name__ == "__main__":

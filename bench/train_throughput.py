@@ -54,25 +54,29 @@ def main(_):
     tr = Trainer(cfg, env)
     ts = tr.init(jax.random.PRNGKey(0))
     t0 = time.perf_counter()
-    ts, m = tr.train_chunk(ts)
-    jax.block_until_ready(m)
+    chunk = tr.train_chunk.lower(ts).compile()
     compile_s = time.perf_counter() - t0
+    if FLAGS.bare_env:
+      run, s0 = common.env_rollout(env, n, FLAGS.iters)
+      run = run.lower(s0, jax.random.PRNGKey(1)).compile()
     times, upd = [], []
-    for _ in range(FLAGS.chunks):
-      u0 = int(ts.sac.updates)
-      t0 = time.perf_counter()
-      ts, m = tr.train_chunk(ts)
+    with common.timing_gate():
+      ts, m = chunk(ts)  # warm-up
       jax.block_until_ready(m)
-      times.append(time.perf_counter() - t0)
-      upd.append(int(ts.sac.updates) - u0)
+      for _ in range(FLAGS.chunks):
+        u0 = int(ts.sac.updates)
+        t0 = time.perf_counter()
+        ts, m = chunk(ts)
+        jax.block_until_ready(m)
+        times.append(time.perf_counter() - t0)
+        upd.append(int(ts.sac.updates) - u0)
+      bare = float("nan")
+      if FLAGS.bare_env:
+        tb = common.time_compiled(run, s0, jax.random.PRNGKey(1), repeats=FLAGS.chunks)
+        bare = n * FLAGS.iters / tb
     t = float(np.median(times))
     sps = n * FLAGS.iters / t
     ups = float(np.median(upd)) / t
-    bare = float("nan")
-    if FLAGS.bare_env:
-      run, s0 = common.env_rollout(env, n, FLAGS.iters)
-      _, tb = common.time_fn(run, s0, jax.random.PRNGKey(1), repeats=FLAGS.chunks)
-      bare = n * FLAGS.iters / tb
     print(f"{n:>8} {compile_s:>9.1f} {sps:>14,.0f} {ups:>10,.0f} {bare:>17,.0f} {sps / bare:>6.2f}", flush=True)
     name = f"train_throughput/{FLAGS.preset}"
     rows += [(name, n, "env_steps_per_s", sps), (name, n, "updates_per_s", ups),

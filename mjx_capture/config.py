@@ -346,6 +346,13 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
              "train": {"num_envs": 2048, "total_steps": 50_000_000, "iters_per_chunk": 50,
                        "eval_every": 2_000_000, "eval_episodes": 1000,
                        "checkpoint_every": 10_000_000}},
+    # One H100, wall-clock to a high success rate (bench/RESULTS.md, "Learning on the GPU"): the
+    # `cpu` preset's recipe, which learned fastest per update on the CPU, at the paper's batch and
+    # 8x the envs; UTD 1/16 keeps updates, not physics, the bottleneck (16 updates per env step).
+    "gpu": {"sac": {"batch_size": 1024, "obs_norm": True, "critic_layer_norm": True,
+                    "utd": 1 / 16, "learning_starts": 10_000},
+            "train": {"num_envs": 256, "total_steps": 50_000_000, "iters_per_chunk": 50,
+                      "eval_every": 500_000, "eval_episodes": 256, "checkpoint_every": 5_000_000}},
     # A run that fits about ten minutes of this project's 2-core CPU (README's first command).
     "cpu": {"sac": {"batch_size": 256, "buffer_size": 200_000, "obs_norm": True,
                     "critic_layer_norm": True, "utd": 1 / 16, "learning_starts": 5_000},
