@@ -3,6 +3,8 @@
   python train.py --tactile=true --num_envs=512
   python train.py --preset=cpu --logdir=runs/cpu          # ~10 min on a 2-core CPU
   python train.py --resume --logdir=runs/cpu              # continue a stopped run
+  python train.py --preset=gpu --tactile=true             # one GPU, minutes (bench/RESULTS.md)
+  python train.py --devices=4                             # data-parallel over 4 of the visible devices
 
 Unset flags take the preset's value (see mjx_capture/config.py: PRESETS, SACConfig, TrainConfig).
 """
@@ -18,7 +20,7 @@ FLAGS = flags.FLAGS
 flags.DEFINE_bool("tactile", False, "Observe the summed normal contact force (40-D state instead of 39-D).")
 flags.DEFINE_enum("obs_mode", "paper", ["paper", "rot6d"],
                   "Observation layout: the paper's Euler angles, or rotation-matrix columns.")
-flags.DEFINE_string("preset", "paper", "Hyperparameter preset: paper, fast or cpu.")
+flags.DEFINE_string("preset", "paper", "Hyperparameter preset: paper, fast, gpu or cpu.")
 flags.DEFINE_integer("num_envs", None, "Parallel environments (preset: paper 512, fast 2048, cpu 32).")
 flags.DEFINE_integer("seed", 0, "Random seed (training; evaluation uses a disjoint stream).")
 flags.DEFINE_integer("total_steps", None, "Environment transitions to train for (paper: 20M).")
@@ -47,6 +49,11 @@ flags.DEFINE_bool("critic_layer_norm", None, "LayerNorm in the critics.")
 flags.DEFINE_bool("obs_norm", None, "Normalise observations with running statistics.")
 flags.DEFINE_float("max_grad_norm", None, "Gradient clipping norm (0: off).")
 flags.DEFINE_bool("progress", True, "Show the progress line.")
+flags.DEFINE_integer("devices", None, "Devices to train over, data-parallel (default: every visible device).")
+flags.DEFINE_integer("replay_groups", None, "Replay groups (stratified replay; default: --devices, or the "
+                     "resumed run's value).")
+flags.DEFINE_bool("distributed", False, "Call jax.distributed.initialize() first: one process per host of a "
+                  "multi-host run (coordinator from the cluster's environment, e.g. SLURM).")
 
 _SAC = ("batch_size", "buffer_size", "utd", "learning_starts", "actor_lr", "critic_lr", "alpha_lr",
         "init_alpha", "target_entropy", "gamma", "tau", "critic_layer_norm", "obs_norm", "max_grad_norm")
@@ -54,10 +61,28 @@ _TRAIN = ("num_envs", "total_steps", "eval_every", "eval_episodes", "checkpoint_
           "keep_checkpoints", "checkpoint_buffer", "iters_per_chunk", "time_limit_s")
 
 
-def build_config():
+def _saved_config(logdir: str) -> dict:
+  path = os.path.join(logdir, "config.json")
+  if not (FLAGS.resume and os.path.exists(path)):
+    return {}
+  import json
+
+  with open(path) as f:
+    return json.load(f)
+
+
+def build_config(logdir: str):
+  import jax
+
   from mjx_capture.config import PRESETS, EnvConfig, preset
 
   sac = {k: getattr(FLAGS, k) for k in _SAC if getattr(FLAGS, k) is not None}
+  visible = jax.device_count()
+  devices = FLAGS.devices or visible
+  if not 1 <= devices <= visible:
+    raise ValueError(f"--devices={devices}: {visible} device(s) visible ({jax.devices()[0].platform})")
+  groups = FLAGS.replay_groups or _saved_config(logdir).get("sac", {}).get("replay_groups") or devices
+  sac["replay_groups"] = groups
   if FLAGS.hidden is not None:
     try:
       hidden = tuple(int(h) for h in FLAGS.hidden)
@@ -66,6 +91,7 @@ def build_config():
     sac.update(actor_hidden=hidden, critic_hidden=hidden)
   train = {k: getattr(FLAGS, k) for k in _TRAIN if getattr(FLAGS, k) is not None}
   train["seed"] = FLAGS.seed
+  train["devices"] = devices
   env = dict(PRESETS.get(FLAGS.preset, {}).get("env", {}), tactile=FLAGS.tactile, obs_mode=FLAGS.obs_mode)
   EnvConfig(**env)  # validate early
   return preset(FLAGS.preset, env=env, sac=sac, train=train)
@@ -75,9 +101,13 @@ def main() -> int:
   from mjx_capture import runner
   from mjx_capture.checkpoint import CheckpointError
 
-  cfg = build_config()
+  if FLAGS.distributed:
+    import jax
+
+    jax.distributed.initialize()
   logdir = FLAGS.logdir or os.path.join(
       "runs", f"{FLAGS.preset}_{'tactile' if FLAGS.tactile else 'no_tactile'}_s{FLAGS.seed}")
+  cfg = build_config(logdir)
   try:
     runner.train(cfg, logdir, resume=FLAGS.resume, progress=FLAGS.progress)
   except (runner.RunError, CheckpointError, MemoryError) as e:

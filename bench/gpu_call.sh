@@ -11,9 +11,13 @@ export PYTHONPATH=/tmp/site:$PWD XLA_FLAGS=--xla_gpu_triton_gemm_any=true PYTHON
 export JAX_DEFAULT_MATMUL_PRECISION=${JAX_DEFAULT_MATMUL_PRECISION:-highest}
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT" /tmp/runs /tmp/parts
 # A training stage whose SECONDS is "rest" gets what is left of CALL_BUDGET_S (counted from here),
-# less a margin for its final evaluation and export.
+# less a margin for its final evaluation and export;
 CALL_T0=$(date +%s); CALL_BUDGET_S=${CALL_BUDGET_S:-570}
-secs_or_rest() { if [[ $1 == rest ]]; then echo $(( CALL_BUDGET_S - ($(date +%s) - CALL_T0) - 50 )); else echo "$1"; fi; }
+# "half" gets half of what is left (for the first of two runs that share the rest).
+secs_or_rest() {
+  local left=$(( CALL_BUDGET_S - ($(date +%s) - CALL_T0) ))
+  case $1 in rest) echo $(( left - 50 )) ;; half) echo $(( (left - 100) / 2 )) ;; *) echo "$1" ;; esac
+}
 LOG=$OUT/log.txt
 nvidia-smi --query-gpu=name,memory.total,clocks.sm,clocks.max.sm,driver_version --format=csv | tee -a "$LOG"
 python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__)" 2>&1 | tee -a "$LOG"

@@ -161,8 +161,8 @@ def main(_):
       f"({s['last']['success_rate']:.3f})" for s in final["seeds"])
       + f"  ({train_wall:.0f} s of training incl. compile)", flush=True)
   print(f"first periodic eval >= {FLAGS.threshold}: " + ", ".join(
-      "never" if s["threshold_wall_s"] is None else f"{s['threshold_wall_s']:.0f} s / {s['threshold_env_steps']:,} steps"
-      for s in final["seeds"]), flush=True)
+      "never" if s["threshold_wall_s"] is None
+      else f"{s['threshold_wall_s']:.0f} s / {s['threshold_env_steps']:,} steps" for s in final["seeds"]), flush=True)
 
 
 if __name__ == "__main__":

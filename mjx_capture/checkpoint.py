@@ -67,6 +67,14 @@ def _split(state, exclude):
   return state.replace(**{k: None for k in exclude})
 
 
+def _sharding(x):
+  return x.sharding if isinstance(x, jax.Array) else None
+
+
+def _as_array(x):
+  return x if isinstance(x, jax.Array) else jnp.asarray(x)
+
+
 def latest_step(directory: str) -> Optional[int]:
   if not os.path.isdir(directory):
     return None
@@ -101,7 +109,9 @@ def restore(directory: str, template: Any, step: Optional[int] = None) -> tuple[
           f"checkpoint {step} in {directory} does not match this run's state "
           f"({len(meta.get('manifest', []))} arrays saved, {len(want)} expected, or their shapes "
           "differ): it was written with another config (e.g. --tactile, --num_envs, network sizes)")
-    abstract = {f"l{i:05d}": jax.ShapeDtypeStruct(np.shape(x), x.dtype)
+    # Restored straight into the template's shardings: a checkpoint written by a run over D
+    # devices comes back split over however many devices this run uses (orbax reshards).
+    abstract = {f"l{i:05d}": jax.ShapeDtypeStruct(np.shape(x), x.dtype, sharding=_sharding(x))
                 for i, x in enumerate(leaves) if np.size(x) > 0}
     try:
       items = mngr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract)))["state"]
@@ -109,7 +119,7 @@ def restore(directory: str, template: Any, step: Optional[int] = None) -> tuple[
       raise CheckpointError(f"checkpoint {step} in {directory} is corrupt ({type(e).__name__}: {e})") from None
   finally:
     mngr.close()
-  restored = jax.tree.unflatten(treedef, [jnp.asarray(items[f"l{i:05d}"]) if np.size(x) > 0 else x
+  restored = jax.tree.unflatten(treedef, [_as_array(items[f"l{i:05d}"]) if np.size(x) > 0 else x
                                           for i, x in enumerate(leaves)])
   for i, (a, b) in enumerate(zip(jax.tree.leaves(restored), leaves)):
     if a.shape != b.shape or a.dtype != b.dtype:

@@ -264,6 +264,13 @@ class SACConfig:
   """Normalise observations by running mean/std (not in the paper)."""
   max_grad_norm: float = 0.0
   """Global gradient-norm clip; 0 = off (the paper and SB3 do not clip)."""
+  replay_groups: int = 1
+  """The replay buffer is split by environment into this many equal groups (env j belongs to
+  group j * groups // num_envs), each a ring of buffer_size / groups transitions, and every update
+  draws batch_size / groups transitions uniformly from each group. All groups fill at the same
+  rate, so this is stratified uniform replay, the same distribution as one group (1 = plain
+  uniform replay). A run sharded over D devices keeps each group on one device (groups must be a
+  multiple of D); train.py sets it to D unless told otherwise."""
 
   def __post_init__(self):
     for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha"):
@@ -277,6 +284,11 @@ class SACConfig:
     _check(self.learning_starts >= 0, "learning_starts must be >= 0")
     _check(self.max_grad_norm >= 0, "max_grad_norm must be >= 0")
     _check(all(h >= 1 for h in self.actor_hidden + self.critic_hidden), "hidden sizes must be >= 1")
+    _check(self.replay_groups >= 1, f"replay_groups must be >= 1, got {self.replay_groups}")
+    _check(self.batch_size % self.replay_groups == 0,
+           f"batch_size ({self.batch_size}) must be a multiple of replay_groups ({self.replay_groups})")
+    _check(self.buffer_size % self.replay_groups == 0,
+           f"buffer_size ({self.buffer_size}) must be a multiple of replay_groups ({self.replay_groups})")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -302,6 +314,10 @@ class TrainConfig:
   time_limit_s: float = 0.0
   """Wall-clock budget of the run, compile included; when reached the run ends as if its step
   budget were spent (final evaluation, export, checkpoint). 0 = no limit."""
+  devices: int = 1
+  """Devices the run is data-parallel over (envs and replay split across them, one set of
+  parameters, gradients averaged by XLA's collectives; see mjx_capture/parallel.py). train.py
+  uses every visible device unless --devices says otherwise."""
 
   def __post_init__(self):
     _check(self.num_envs >= 1, f"num_envs must be >= 1, got {self.num_envs}")
@@ -312,6 +328,9 @@ class TrainConfig:
     _check(self.checkpoint_every >= 0, "checkpoint_every must be >= 0")
     _check(self.keep_checkpoints >= 1, "keep_checkpoints must be >= 1")
     _check(self.time_limit_s >= 0, "time_limit_s must be >= 0")
+    _check(self.devices >= 1, f"devices must be >= 1, got {self.devices}")
+    _check(self.num_envs % self.devices == 0,
+           f"num_envs ({self.num_envs}) must be a multiple of devices ({self.devices})")
 
   @property
   def steps_per_chunk(self) -> int:
@@ -325,6 +344,14 @@ class RunConfig:
   env: EnvConfig = EnvConfig()
   sac: SACConfig = SACConfig()
   train: TrainConfig = TrainConfig()
+
+  def __post_init__(self):
+    g, n, d = self.sac.replay_groups, self.train.num_envs, self.train.devices
+    _check(g % d == 0, f"replay_groups ({g}) must be a multiple of devices ({d}): each device "
+           "holds whole groups of the replay buffer")
+    _check(n % g == 0, f"num_envs ({n}) must be a multiple of replay_groups ({g})")
+    _check(self.sac.buffer_size // g >= n // g,
+           f"buffer_size ({self.sac.buffer_size}) must hold at least one iteration ({n} transitions)")
 
   def to_dict(self) -> dict:
     return dataclasses.asdict(self)

@@ -1,4 +1,12 @@
-"""Device-resident ring replay buffer: a pytree of preallocated arrays, jitted add and sample."""
+"""Device-resident ring replay buffer: a pytree of preallocated arrays, jitted add and sample.
+
+The buffer may be split into `groups` equal rings (SACConfig.replay_groups): group g is the
+contiguous block [g * capacity / groups, (g + 1) * capacity / groups) of every array and takes
+the transitions of the g-th equal slice of the envs; a sample draws batch / groups from each.
+Contiguous blocks are what a leading-axis sharding over devices hands to each device, so in a
+sharded run (mjx_capture/parallel.py) every insert and gather stays on its device. `ptr` and
+`size` count per group; with one group this is a plain ring buffer.
+"""
 
 from __future__ import annotations
 
@@ -21,18 +29,19 @@ class Transition:
 
 @flax.struct.dataclass
 class ReplayState:
-  data: Transition  # leaves shaped (capacity, ...)
-  ptr: jax.Array  # next write position
-  size: jax.Array  # filled entries (<= capacity)
+  data: Transition  # leaves shaped (capacity, ...): `groups` contiguous blocks
+  ptr: jax.Array  # next write position within each group
+  size: jax.Array  # filled entries per group (<= capacity / groups)
 
 
 def bytes_needed(capacity: int, obs_size: int, action_size: int) -> int:
   return capacity * 4 * (2 * obs_size + action_size + 3)
 
 
-def init(capacity: int, obs_size: int, action_size: int, device: Any = None) -> ReplayState:
-  """Allocates the buffer; refuses clearly if it cannot fit in the device's memory."""
-  need = bytes_needed(capacity, obs_size, action_size)
+def check_fits(capacity: int, obs_size: int, action_size: int, device: Any = None,
+               shards: int = 1) -> None:
+  """Refuses clearly (MemoryError) if 1/shards of the buffer cannot fit in the device's memory."""
+  need = bytes_needed(capacity, obs_size, action_size) // shards
   dev = device or jax.devices()[0]
   stats = dev.memory_stats() if hasattr(dev, "memory_stats") else None
   if stats and "bytes_limit" in stats:
@@ -41,6 +50,16 @@ def init(capacity: int, obs_size: int, action_size: int, device: Any = None) -> 
       raise MemoryError(
           f"replay buffer of {capacity:,} transitions needs {need / 2**30:.2f} GiB but "
           f"{dev.device_kind} has {free / 2**30:.2f} GiB free; lower --buffer_size")
+
+
+def init(capacity: int, obs_size: int, action_size: int, device: Any = None) -> ReplayState:
+  """Allocates the buffer; refuses clearly if it cannot fit in the device's memory."""
+  check_fits(capacity, obs_size, action_size, device)
+  return zeros(capacity, obs_size, action_size)
+
+
+def zeros(capacity: int, obs_size: int, action_size: int) -> ReplayState:
+  """The empty buffer (traceable: used inside a sharded init)."""
 
   def z(*shape):
     return jnp.zeros((capacity, *shape), jnp.float32)
@@ -53,19 +72,39 @@ def capacity(state: ReplayState) -> int:
   return state.data.reward.shape[0]
 
 
-def add(state: ReplayState, batch: Transition) -> ReplayState:
-  """Inserts a batch (leading dim n <= capacity) at the write pointer, wrapping around."""
-  cap = capacity(state)
-  n = batch.reward.shape[0]
+def add(state: ReplayState, batch: Transition, groups: int = 1) -> ReplayState:
+  """Inserts a batch (leading dim n, n / groups <= capacity / groups) at the write pointer of
+  every group, wrapping around; rows [g * n / groups, (g + 1) * n / groups) go to group g."""
+  cap = capacity(state) // groups
+  n = batch.reward.shape[0] // groups
   if n > cap:
-    raise ValueError(f"cannot add {n} transitions to a buffer of capacity {cap}")
+    raise ValueError(f"cannot add {n} transitions per group to groups of capacity {cap}")
   idx = (state.ptr + jnp.arange(n)) % cap
-  data = jax.tree.map(lambda buf, x: buf.at[idx].set(x), state.data, batch)
+  if groups == 1:
+    data = jax.tree.map(lambda buf, x: buf.at[idx].set(x), state.data, batch)
+    return ReplayState(data, (state.ptr + n) % cap, jnp.minimum(state.size + n, cap))
+
+  def put(buf, x):
+    buf_g = buf.reshape(groups, cap, *buf.shape[1:])
+    x_g = x.reshape(groups, n, *x.shape[1:])
+    return jax.vmap(lambda b, v: b.at[idx].set(v))(buf_g, x_g).reshape(buf.shape)
+
+  data = jax.tree.map(put, state.data, batch)
   return ReplayState(data, (state.ptr + n) % cap, jnp.minimum(state.size + n, cap))
 
 
-def sample(state: ReplayState, key: jax.Array, batch_size: int) -> Transition:
-  """Uniform sample (with replacement) among the filled entries."""
-  idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(state.size, 1))
-  return jax.tree.map(lambda buf: buf[idx], state.data)
+def sample(state: ReplayState, key: jax.Array, batch_size: int, groups: int = 1) -> Transition:
+  """Uniform sample (with replacement) among the filled entries, batch_size / groups from each
+  group (rows ordered by group)."""
+  if groups == 1:
+    idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(state.size, 1))
+    return jax.tree.map(lambda buf: buf[idx], state.data)
+  cap, per = capacity(state) // groups, batch_size // groups
+  idx = jax.random.randint(key, (groups, per), 0, jnp.maximum(state.size, 1))
 
+  def take(buf):
+    buf_g = buf.reshape(groups, cap, *buf.shape[1:])
+    rows = jax.vmap(lambda b, i: b[i])(buf_g, idx)
+    return rows.reshape(batch_size, *buf.shape[1:])
+
+  return jax.tree.map(take, state.data)

@@ -134,7 +134,7 @@ def _host(metrics: dict) -> dict:
 def _same_run(saved: dict, current: dict) -> list[str]:
   """Config differences that forbid resuming (the step budget and schedule may change)."""
   allowed = {"total_steps", "eval_every", "eval_episodes", "checkpoint_every", "keep_checkpoints",
-             "time_limit_s"}
+             "time_limit_s", "devices"}  # a checkpoint restores on any device count
   diffs = []
   for section in ("env", "sac", "train"):
     a, b = saved.get(section, {}), current.get(section, {})
@@ -172,7 +172,8 @@ def train(cfg: RunConfig, logdir: str, resume: bool = False, progress: bool = Tr
   trainer = Trainer(cfg, env)
   prog = Progress(tc.total_steps, progress)
   prog.note(f"mjx-capture: tactile={cfg.env.tactile} obs={env.observation_size}-D  "
-            f"num_envs={tc.num_envs}  device={jax.devices()[0].device_kind}  "
+            f"num_envs={tc.num_envs}  device={jax.devices()[0].device_kind}"
+            f"{f' x{tc.devices}' if tc.devices > 1 else ''}  "
             f"utd={trainer.effective_utd:.4g} ({trainer.updates_per_iter} update(s) every "
             f"{trainer.update_every} iteration(s))  logdir={logdir}")
   ts = trainer.init(jax.random.PRNGKey(tc.seed))

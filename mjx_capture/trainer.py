@@ -3,18 +3,20 @@
 One chunk = `iters_per_chunk` iterations of (act in every env, step them all, insert the
 transitions, run the updates due), fused in a single `lax.scan` under one `jax.jit` with the state
 donated. Python only calls it between chunks to log, evaluate and checkpoint. Both functions are
-pure over an explicit `TrainerState`, so they can be vmapped over seeds.
+pure over an explicit `TrainerState`, so they can be vmapped over seeds. With
+`cfg.train.devices > 1` the same program is sharded over a device mesh (mjx_capture/parallel.py).
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Optional
 
 import flax.struct
 import jax
 import jax.numpy as jnp
+from jax.sharding import Mesh
 
-from mjx_capture import evaluate, normalization, replay, sac
+from mjx_capture import evaluate, normalization, parallel, replay, sac
 from mjx_capture.config import RunConfig
 from mjx_capture.env import AutoReset
 
@@ -69,8 +71,12 @@ def finalize_stats(sums: dict) -> dict:
 class Trainer:
   """Builds the pure functions of a run for a brax-style env (see env.CaptureEnv)."""
 
-  def __init__(self, cfg: RunConfig, env):
+  def __init__(self, cfg: RunConfig, env, mesh: Optional[Mesh] = None):
     self.cfg, self.env = cfg, env
+    if mesh is None and cfg.train.devices > 1:
+      mesh = parallel.make_mesh(cfg.train.devices)
+    self.mesh = mesh
+    self.groups = cfg.sac.replay_groups
     self.auto_env = AutoReset(env)
     self.nets = sac.Networks(cfg.sac, env.observation_size, env.action_size)
     self.update_fn = sac.make_update(cfg.sac, self.nets)
@@ -78,7 +84,16 @@ class Trainer:
     self.eval_policy = sac.make_policy(self.nets, deterministic=True)
     self.updates_per_iter, self.update_every = update_schedule(cfg.train.num_envs, cfg.sac.utd)
     self.trace_count = 0  # incremented each time train_chunk is traced (tests assert it stays 1)
-    self.train_chunk = jax.jit(self._train_chunk, donate_argnums=0)
+    self._step_envs = parallel.per_device(jax.vmap(self.auto_env.step), mesh)
+    self._reset_envs = parallel.per_device(jax.vmap(self.auto_env.reset), mesh)
+    if mesh is None:
+      self.state_shardings = None
+      self.train_chunk = jax.jit(self._train_chunk, donate_argnums=0)
+    else:
+      abstract = jax.eval_shape(self._init_state, jax.random.PRNGKey(0))
+      self.state_shardings = parallel.trainer_state_shardings(abstract, mesh)
+      self.train_chunk = jax.jit(self._train_chunk, donate_argnums=0,
+                                 out_shardings=(self.state_shardings, parallel.replicated(mesh)))
     self.evaluate = jax.jit(self._evaluate, static_argnums=3)
 
   @property
@@ -87,6 +102,10 @@ class Trainer:
 
   # ------------------------------------------------------------------ init
   def init(self, key: jax.Array) -> TrainerState:
+    if self.mesh is not None:
+      replay.check_fits(self.cfg.sac.buffer_size, self.env.observation_size, self.env.action_size,
+                        shards=self.mesh.size)
+      return jax.jit(self._init_state, out_shardings=self.state_shardings)(key)
     k_sac, k_env, k_run = jax.random.split(key, 3)
     n = self.cfg.train.num_envs
     env_state = jax.jit(jax.vmap(self.auto_env.reset))(jax.random.split(k_env, n))
@@ -94,6 +113,21 @@ class Trainer:
         sac=jax.jit(lambda k: sac.init(self.cfg.sac, self.nets, k))(k_sac),
         env_state=env_state,
         buffer=replay.init(self.cfg.sac.buffer_size, self.env.observation_size, self.env.action_size),
+        obs_stats=normalization.init(self.env.observation_size),
+        key=k_run,
+        env_steps=jnp.zeros((), jnp.int32),
+        iteration=jnp.zeros((), jnp.int32),
+    )
+
+  def _init_state(self, key: jax.Array) -> TrainerState:
+    """init's state as one traceable function (built straight into its shardings on a mesh)."""
+    k_sac, k_env, k_run = jax.random.split(key, 3)
+    n = self.cfg.train.num_envs
+    keys = parallel.constrain(jax.random.split(k_env, n), parallel.split(self.mesh))
+    return TrainerState(
+        sac=sac.init(self.cfg.sac, self.nets, k_sac),
+        env_state=self._reset_envs(keys),
+        buffer=replay.zeros(self.cfg.sac.buffer_size, self.env.observation_size, self.env.action_size),
         obs_stats=normalization.init(self.env.observation_size),
         key=k_run,
         env_steps=jnp.zeros((), jnp.int32),
@@ -114,19 +148,21 @@ class Trainer:
     warm = ts.env_steps < cfg.sac.learning_starts
     action = jnp.where(warm, random, learned)
 
-    env_state = jax.vmap(self.auto_env.step)(ts.env_state, action)
+    action = parallel.constrain(action, parallel.split(self.mesh))
+    env_state = self._step_envs(ts.env_state, action)
     info = env_state.info
     trans = replay.Transition(
         obs=obs, action=action, reward=env_state.reward, next_obs=info["final_obs"],
         discount=1.0 - info["terminated"],
         mask=1.0 - env_state.metrics.get("nan_reset", jnp.zeros(n)))
-    buffer = replay.add(ts.buffer, trans)
+    buffer = replay.add(ts.buffer, trans, self.groups)
     stats = normalization.update(ts.obs_stats, obs) if cfg.sac.obs_norm else ts.obs_stats
     env_steps = ts.env_steps + n
 
     def do_updates(sac_state):
       def one(s, k):
-        batch = replay.sample(buffer, k, cfg.sac.batch_size)
+        batch = replay.sample(buffer, k, cfg.sac.batch_size, self.groups)
+        batch = jax.tree.map(lambda x: parallel.constrain(x, parallel.split(self.mesh)), batch)
         batch = batch.replace(obs=self.normalize(stats, batch.obs),
                               next_obs=self.normalize(stats, batch.next_obs))
         return self.update_fn(s, batch, jax.random.fold_in(k, 1))

@@ -170,10 +170,11 @@ def test_exact_cli_spelling_parses():
   import train
   train.FLAGS(["train.py", "--tactile=true", "--num_envs=512"])
   try:
-    cfg = train.build_config()
+    cfg = train.build_config("/nonexistent")
   finally:
     train.FLAGS.unparse_flags()
   assert cfg.env.tactile is True and cfg.train.num_envs == 512
+  assert cfg.train.devices == jax.device_count() and cfg.sac.replay_groups == cfg.train.devices
   assert cfg.sac.batch_size == 1024 and cfg.sac.gamma == 0.99 and cfg.sac.buffer_size == 1_000_000
 
 
