@@ -49,7 +49,7 @@ bench_all() {
   fi
   local pids=() j
   for j in "${jobs[@]}"; do
-    python3 ${j#*|} --out /tmp/parts/${j%%|*}.csv > /tmp/parts/${j%%|*}.log 2>&1 & pids+=($!)
+    timeout ${BENCH_TIMEOUT_S:-300} python3 ${j#*|} --out /tmp/parts/${j%%|*}.csv > /tmp/parts/${j%%|*}.log 2>&1 & pids+=($!)
   done
   wait "${pids[@]}"
   for j in "${jobs[@]}"; do echo "== ${j#*|}" | tee -a "$LOG"; filt < /tmp/parts/${j%%|*}.log | tee -a "$LOG"; done
