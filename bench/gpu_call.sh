@@ -47,6 +47,11 @@ bench_all() {
           "phys16|bench/env_throughput.py --num_envs 16 --steps 10 --only physics_only"
           "train16|bench/train_throughput.py --num_envs 16 --preset cpu --iters 2 --chunks 1 --buffer_size 10000")
   fi
+  if [[ ${BENCH_ONLY:-} ]]; then  # a subset by name, e.g. BENCH_ONLY="env512 train512"
+    local keep=() k
+    for k in "${jobs[@]}"; do [[ " $BENCH_ONLY " == *" ${k%%|*} "* ]] && keep+=("$k"); done
+    jobs=("${keep[@]}")
+  fi
   local pids=() j
   for j in "${jobs[@]}"; do
     timeout ${BENCH_TIMEOUT_S:-300} python3 ${j#*|} --out /tmp/parts/${j%%|*}.csv > /tmp/parts/${j%%|*}.log 2>&1 & pids+=($!)
