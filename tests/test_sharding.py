@@ -45,3 +45,29 @@ def test_four_devices_train_like_one(result):
 def test_four_device_checkpoint_restores_on_one(result):
   assert result["restore_diff"] == 0.0 and result["restored_shards"] == 1
   assert result["after_restore_diff"] < 1e-4 * max(1.0, result["param_scale"]), result
+
+
+def test_train_cli_on_two_devices_resumes_on_one(tmp_path):
+  """train.py uses every visible device by default; its run resumes with --devices=1 and keeps
+  the run's replay groups."""
+  logdir = str(tmp_path / "run")
+  common = ["--preset=cpu", "--tactile=true", "--num_envs=8", "--batch_size=32", "--buffer_size=2048",
+            "--iters_per_chunk=25", "--learning_starts=100", "--eval_every=0", "--eval_episodes=4",
+            "--checkpoint_every=400", "--hidden=32,32", f"--logdir={logdir}", "--progress=false"]
+
+  def run(*extra, devices):
+    env = dict(os.environ, PYTHONPATH=ROOT,
+               XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
+    p = subprocess.run([sys.executable, os.path.join(ROOT, "train.py"), *common, *extra], env=env,
+                       capture_output=True, text=True, timeout=900, cwd=ROOT)
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
+    with open(os.path.join(logdir, "config.json")) as f:
+      return json.load(f)
+
+  cfg = run("--total_steps=400", devices=2)
+  assert cfg["train"]["devices"] == 2 and cfg["sac"]["replay_groups"] == 2
+  cfg = run("--total_steps=600", "--resume", "--devices=1", devices=2)
+  assert cfg["train"]["devices"] == 1 and cfg["sac"]["replay_groups"] == 2
+  with open(os.path.join(logdir, "train.csv")) as f:
+    steps = [int(float(line.split(",")[0])) for line in f.readlines()[1:]]
+  assert steps == [200, 400, 600]
