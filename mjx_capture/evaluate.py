@@ -22,13 +22,14 @@ PER_EPISODE_KEYS = ("success", "longest_streak", "first_success_step", "mean_tot
 
 
 def run_episodes(env: CaptureEnv, act: Callable, key: jax.Array, num_episodes: int,
-                 record: bool = False):
+                 record: bool = False, place: Callable = lambda x: x):
   """act(obs_batch) -> action_batch. Returns per-episode metrics (and, with `record`, the
-  per-step trajectory of every env: gripper pose, target qpos, reward terms, touch)."""
-  state = jax.vmap(env.reset)(jax.random.split(key, num_episodes))
+  per-step trajectory of every env: gripper pose, target qpos, reward terms, touch). `place`
+  pins the batched state to a sharding (the trainer splits episodes over its device mesh)."""
+  state = place(jax.vmap(env.reset)(place(jax.random.split(key, num_episodes))))
 
   def f(s, _):
-    s = jax.vmap(env.step)(s, act(s.obs))
+    s = place(jax.vmap(env.step)(s, act(s.obs)))
     out = None
     if record:
       ids = env.scene.ids

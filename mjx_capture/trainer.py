@@ -195,4 +195,7 @@ class Trainer:
   def _evaluate(self, actor_params, obs_stats, key, num_episodes: int):
     """Deterministic policy on `num_episodes` fresh randomised episodes, one full episode each."""
     act = lambda obs: self.eval_policy(actor_params, self.normalize(obs_stats, obs), None)
-    return evaluate.run_episodes(self.env, act, key, num_episodes)
+    place = lambda x: x  # noqa: E731
+    if self.mesh is not None and num_episodes % self.mesh.size == 0:  # episodes split over devices
+      place = lambda x: parallel.constrain(x, parallel.split(self.mesh))  # noqa: E731
+    return evaluate.run_episodes(self.env, act, key, num_episodes, place=place)

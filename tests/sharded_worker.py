@@ -65,6 +65,11 @@ def main():
   ts4, _ = four.train_chunk(ts4)
   out["after_restore_diff"] = max_diff(params(restored), params(ts4))
   out["trace_counts"] = [one.trace_count, four.trace_count]
+  # Evaluation splits its episodes over the mesh and gives the one-device results.
+  e1 = one.evaluate(ts4.sac.actor_params, ts4.obs_stats, key, 8)
+  e4 = four.evaluate(ts4.sac.actor_params, ts4.obs_stats, key, 8)
+  out["eval_diff"] = max_diff(e1, e4)
+  out["eval_shards"] = len(e4["mean_total"].sharding.device_set)
   print("RESULT " + json.dumps(out))
 
 

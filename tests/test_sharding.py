@@ -42,6 +42,11 @@ def test_four_devices_train_like_one(result):
   assert result["trace_counts"] == [1, 1]
 
 
+def test_evaluation_splits_episodes_and_matches(result):
+  assert result["eval_shards"] == 4
+  assert result["eval_diff"] < 1e-3, result
+
+
 def test_four_device_checkpoint_restores_on_one(result):
   assert result["restore_diff"] == 0.0 and result["restored_shards"] == 1
   assert result["after_restore_diff"] < 1e-4 * max(1.0, result["param_scale"]), result
