@@ -15,6 +15,7 @@ import time
 import jax
 import numpy as np
 
+from mjx_capture import parallel
 from mjx_capture.env import AutoReset
 
 RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results.csv")
@@ -94,16 +95,41 @@ def time_fn(fn, *args, repeats):
     return compile_s, time_compiled(compiled, *args, repeats=repeats)
 
 
-def env_rollout(env, n, steps):
+def env_rollout(env, n, steps, mesh=None):
+  """(jitted scan of `steps` auto-resetting env steps under random actions, its start state),
+  the envs split over `mesh` when given (mjx_capture/parallel.py)."""
   benv = AutoReset(env)
-  reset = jax.jit(jax.vmap(benv.reset))
+  split = parallel.split(mesh)
+  reset = jax.jit(parallel.per_device(jax.vmap(benv.reset), mesh))
+  step = parallel.per_device(jax.vmap(benv.step), mesh)
 
   @jax.jit
   def run(s, key):
     def f(s, k):
-      a = jax.random.uniform(k, (n, 6), minval=-1.0)
-      s = jax.vmap(benv.step)(s, a)
+      a = parallel.constrain(jax.random.uniform(k, (n, 6), minval=-1.0), split)
+      s = step(s, a)
       return s, s.reward.mean()
     return jax.lax.scan(f, s, jax.random.split(key, steps))
 
-  return run, reset(jax.random.split(jax.random.PRNGKey(0), n))
+  return run, reset(parallel.constrain(jax.random.split(jax.random.PRNGKey(0), n), split))
+
+
+def time_chunks(trainer, ts, chunks):
+  """(compile s, median s per chunk, median gradient updates per chunk) of trainer.train_chunk
+  from state `ts`: compiled ahead of time, one warm-up chunk, then `chunks` timed chunks, all
+  inside `timing_gate`."""
+  t0 = time.perf_counter()
+  chunk = trainer.train_chunk.lower(ts).compile()
+  compile_s = time.perf_counter() - t0
+  times, upd = [], []
+  with timing_gate():
+    ts, m = chunk(ts)
+    jax.block_until_ready(m)
+    for _ in range(chunks):
+      u0 = int(ts.sac.updates)
+      t0 = time.perf_counter()
+      ts, m = chunk(ts)
+      jax.block_until_ready(m)
+      times.append(time.perf_counter() - t0)
+      upd.append(int(ts.sac.updates) - u0)
+  return compile_s, float(np.median(times)), float(np.median(upd))

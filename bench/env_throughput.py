@@ -55,17 +55,13 @@ def main(_):
   rows = []
   cfg = EnvConfig(tactile=FLAGS.tactile)
   env = CaptureEnv(cfg)
-  settings = [("env_step", env, common.env_rollout)]
-  if FLAGS.variants:
-    settings += [("physics_only", env, physics_rollout),
-                 ("env_step_condim1", CaptureEnv(cfg.replace(condim=1)), common.env_rollout)]
-  if FLAGS.only:
-    settings = [("env_step", env, common.env_rollout), ("physics_only", env, physics_rollout),
-                ("env_step_condim1", CaptureEnv(cfg.replace(condim=1)), common.env_rollout)]
-    unknown = set(FLAGS.only) - {name for name, _, _ in settings}
-    if unknown:
-      raise app.UsageError(f"--only: unknown setting(s) {', '.join(sorted(unknown))}")
-    settings = [x for x in settings if x[0] in FLAGS.only]
+  settings = [("env_step", env, common.env_rollout), ("physics_only", env, physics_rollout),
+              ("env_step_condim1", CaptureEnv(cfg.replace(condim=1)), common.env_rollout)]
+  names = FLAGS.only or ([name for name, _, _ in settings] if FLAGS.variants else ["env_step"])
+  unknown = set(names) - {name for name, _, _ in settings}
+  if unknown:
+    raise app.UsageError(f"--only: unknown setting(s) {', '.join(sorted(unknown))}")
+  settings = [x for x in settings if x[0] in names]
   print(f"device: {common.device_name()}  jax {jax.__version__}")
   print(f"{'benchmark':<18} {'num_envs':>8} {'compile_s':>9} {'steps/s':>12}")
   for n in map(int, FLAGS.num_envs):

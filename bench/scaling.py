@@ -14,18 +14,16 @@ from __future__ import annotations
 
 import os
 import sys
-import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jax  # noqa: E402
-import numpy as np  # noqa: E402
 from absl import app, flags  # noqa: E402
 
 from bench import common  # noqa: E402
 from mjx_capture import parallel  # noqa: E402
 from mjx_capture.config import preset  # noqa: E402
-from mjx_capture.env import AutoReset, CaptureEnv  # noqa: E402
+from mjx_capture.env import CaptureEnv  # noqa: E402
 from mjx_capture.trainer import Trainer  # noqa: E402
 
 FLAGS = flags.FLAGS
@@ -40,20 +38,7 @@ flags.DEFINE_string("out", common.RESULTS, "CSV to append rows to ('' = do not w
 
 
 def env_rate(env, mesh, n):
-  benv = AutoReset(env)
-  sp = parallel.split(mesh)
-  reset = jax.jit(parallel.per_device(jax.vmap(benv.reset), mesh))
-  step = parallel.per_device(jax.vmap(benv.step), mesh)
-
-  @jax.jit
-  def run(s, key):
-    def f(s, k):
-      a = parallel.constrain(jax.random.uniform(k, (n, 6), minval=-1.0), sp)
-      s = step(s, a)
-      return s, s.reward.mean()
-    return jax.lax.scan(f, s, jax.random.split(key, FLAGS.steps))
-
-  s0 = reset(jax.device_put(jax.random.split(jax.random.PRNGKey(0), n), sp))
+  run, s0 = common.env_rollout(env, n, FLAGS.steps, mesh)
   compile_s, t = common.time_fn(run, s0, jax.random.PRNGKey(1), repeats=FLAGS.repeats)
   return n * FLAGS.steps / t, compile_s
 
@@ -62,20 +47,8 @@ def train_rate(n, d):
   cfg = preset(FLAGS.preset, sac={"learning_starts": 0, "replay_groups": d},
                train={"num_envs": n, "iters_per_chunk": FLAGS.iters, "devices": d})
   tr = Trainer(cfg, CaptureEnv(cfg.env))
-  ts = tr.init(jax.random.PRNGKey(0))
-  t0 = time.perf_counter()
-  chunk = tr.train_chunk.lower(ts).compile()
-  compile_s = time.perf_counter() - t0
-  times = []
-  with common.timing_gate():
-    ts, m = chunk(ts)
-    jax.block_until_ready(m)
-    for _ in range(FLAGS.repeats):
-      t0 = time.perf_counter()
-      ts, m = chunk(ts)
-      jax.block_until_ready(m)
-      times.append(time.perf_counter() - t0)
-  return n * FLAGS.iters / float(np.median(times)), compile_s
+  compile_s, t, _ = common.time_chunks(tr, tr.init(jax.random.PRNGKey(0)), FLAGS.repeats)
+  return n * FLAGS.iters / t, compile_s
 
 
 def main(_):

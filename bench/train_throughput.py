@@ -12,12 +12,10 @@ from __future__ import annotations
 
 import os
 import sys
-import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jax  # noqa: E402
-import numpy as np  # noqa: E402
 from absl import app, flags  # noqa: E402
 
 from bench import common  # noqa: E402
@@ -52,31 +50,14 @@ def main(_):
                  train={"num_envs": n, "iters_per_chunk": FLAGS.iters})
     env = CaptureEnv(cfg.env)
     tr = Trainer(cfg, env)
-    ts = tr.init(jax.random.PRNGKey(0))
-    t0 = time.perf_counter()
-    chunk = tr.train_chunk.lower(ts).compile()
-    compile_s = time.perf_counter() - t0
+    compile_s, t, upd = common.time_chunks(tr, tr.init(jax.random.PRNGKey(0)), FLAGS.chunks)
+    sps = n * FLAGS.iters / t
+    ups = upd / t
+    bare = float("nan")
     if FLAGS.bare_env:
       run, s0 = common.env_rollout(env, n, FLAGS.iters)
-      run = run.lower(s0, jax.random.PRNGKey(1)).compile()
-    times, upd = [], []
-    with common.timing_gate():
-      ts, m = chunk(ts)  # warm-up
-      jax.block_until_ready(m)
-      for _ in range(FLAGS.chunks):
-        u0 = int(ts.sac.updates)
-        t0 = time.perf_counter()
-        ts, m = chunk(ts)
-        jax.block_until_ready(m)
-        times.append(time.perf_counter() - t0)
-        upd.append(int(ts.sac.updates) - u0)
-      bare = float("nan")
-      if FLAGS.bare_env:
-        tb = common.time_compiled(run, s0, jax.random.PRNGKey(1), repeats=FLAGS.chunks)
-        bare = n * FLAGS.iters / tb
-    t = float(np.median(times))
-    sps = n * FLAGS.iters / t
-    ups = float(np.median(upd)) / t
+      _, tb = common.time_fn(run, s0, jax.random.PRNGKey(1), repeats=FLAGS.chunks)
+      bare = n * FLAGS.iters / tb
     print(f"{n:>8} {compile_s:>9.1f} {sps:>14,.0f} {ups:>10,.0f} {bare:>17,.0f} {sps / bare:>6.2f}", flush=True)
     name = f"train_throughput/{FLAGS.preset}"
     rows += [(name, n, "env_steps_per_s", sps), (name, n, "updates_per_s", ups),
@@ -84,7 +65,6 @@ def main(_):
              (name, n, "batch_size", cfg.sac.batch_size)]
     if FLAGS.bare_env:
       rows += [(name, n, "bare_env_steps_per_s", bare), (name, n, "train_over_bare", sps / bare)]
-    del ts
   if FLAGS.out:
     common.append_rows(rows, FLAGS.out)
     print(f"appended {len(rows)} rows to {FLAGS.out}")

@@ -80,9 +80,6 @@ def add(state: ReplayState, batch: Transition, groups: int = 1) -> ReplayState:
   if n > cap:
     raise ValueError(f"cannot add {n} transitions per group to groups of capacity {cap}")
   idx = (state.ptr + jnp.arange(n)) % cap
-  if groups == 1:
-    data = jax.tree.map(lambda buf, x: buf.at[idx].set(x), state.data, batch)
-    return ReplayState(data, (state.ptr + n) % cap, jnp.minimum(state.size + n, cap))
 
   def put(buf, x):
     buf_g = buf.reshape(groups, cap, *buf.shape[1:])
@@ -96,9 +93,8 @@ def add(state: ReplayState, batch: Transition, groups: int = 1) -> ReplayState:
 def sample(state: ReplayState, key: jax.Array, batch_size: int, groups: int = 1) -> Transition:
   """Uniform sample (with replacement) among the filled entries, batch_size / groups from each
   group (rows ordered by group)."""
-  if groups == 1:
-    idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(state.size, 1))
-    return jax.tree.map(lambda buf: buf[idx], state.data)
+  # With one group this draws the same indices as a (batch_size,) draw: threefry numbers
+  # follow the flat index, so shape (1, b) and (b,) agree.
   cap, per = capacity(state) // groups, batch_size // groups
   idx = jax.random.randint(key, (groups, per), 0, jnp.maximum(state.size, 1))
 

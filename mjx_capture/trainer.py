@@ -76,7 +76,8 @@ class Trainer:
     if mesh is None and cfg.train.devices > 1:
       mesh = parallel.make_mesh(cfg.train.devices)
     self.mesh = mesh
-    self.groups = cfg.sac.replay_groups
+    split = parallel.split(mesh)
+    self._place = lambda x: parallel.constrain(x, split)  # batch axis over the devices (or as is)
     self.auto_env = AutoReset(env)
     self.nets = sac.Networks(cfg.sac, env.observation_size, env.action_size)
     self.update_fn = sac.make_update(cfg.sac, self.nets)
@@ -86,14 +87,13 @@ class Trainer:
     self.trace_count = 0  # incremented each time train_chunk is traced (tests assert it stays 1)
     self._step_envs = parallel.per_device(jax.vmap(self.auto_env.step), mesh)
     self._reset_envs = parallel.per_device(jax.vmap(self.auto_env.reset), mesh)
-    if mesh is None:
-      self.state_shardings = None
-      self.train_chunk = jax.jit(self._train_chunk, donate_argnums=0)
-    else:
-      abstract = jax.eval_shape(self._init_state, jax.random.PRNGKey(0))
-      self.state_shardings = parallel.trainer_state_shardings(abstract, mesh)
-      self.train_chunk = jax.jit(self._train_chunk, donate_argnums=0,
-                                 out_shardings=(self.state_shardings, parallel.replicated(mesh)))
+    self.state_shardings = None if mesh is None else parallel.trainer_state_shardings(
+        jax.eval_shape(self._init_state, jax.random.PRNGKey(0)), mesh)
+    init_out, chunk_out = ({}, {}) if mesh is None else (
+        {"out_shardings": self.state_shardings},
+        {"out_shardings": (self.state_shardings, parallel.replicated(mesh))})
+    self._init_jit = jax.jit(self._init_state, **init_out)
+    self.train_chunk = jax.jit(self._train_chunk, donate_argnums=0, **chunk_out)
     self.evaluate = jax.jit(self._evaluate, static_argnums=3)
 
   @property
@@ -102,28 +102,14 @@ class Trainer:
 
   # ------------------------------------------------------------------ init
   def init(self, key: jax.Array) -> TrainerState:
-    if self.mesh is not None:
-      replay.check_fits(self.cfg.sac.buffer_size, self.env.observation_size, self.env.action_size,
-                        shards=self.mesh.size)
-      return jax.jit(self._init_state, out_shardings=self.state_shardings)(key)
-    k_sac, k_env, k_run = jax.random.split(key, 3)
-    n = self.cfg.train.num_envs
-    env_state = jax.jit(jax.vmap(self.auto_env.reset))(jax.random.split(k_env, n))
-    return TrainerState(
-        sac=jax.jit(lambda k: sac.init(self.cfg.sac, self.nets, k))(k_sac),
-        env_state=env_state,
-        buffer=replay.init(self.cfg.sac.buffer_size, self.env.observation_size, self.env.action_size),
-        obs_stats=normalization.init(self.env.observation_size),
-        key=k_run,
-        env_steps=jnp.zeros((), jnp.int32),
-        iteration=jnp.zeros((), jnp.int32),
-    )
+    replay.check_fits(self.cfg.sac.buffer_size, self.env.observation_size, self.env.action_size,
+                      shards=self.cfg.train.devices)
+    return self._init_jit(key)
 
   def _init_state(self, key: jax.Array) -> TrainerState:
     """init's state as one traceable function (built straight into its shardings on a mesh)."""
     k_sac, k_env, k_run = jax.random.split(key, 3)
-    n = self.cfg.train.num_envs
-    keys = parallel.constrain(jax.random.split(k_env, n), parallel.split(self.mesh))
+    keys = self._place(jax.random.split(k_env, self.cfg.train.num_envs))
     return TrainerState(
         sac=sac.init(self.cfg.sac, self.nets, k_sac),
         env_state=self._reset_envs(keys),
@@ -148,21 +134,19 @@ class Trainer:
     warm = ts.env_steps < cfg.sac.learning_starts
     action = jnp.where(warm, random, learned)
 
-    action = parallel.constrain(action, parallel.split(self.mesh))
-    env_state = self._step_envs(ts.env_state, action)
+    env_state = self._step_envs(ts.env_state, self._place(action))
     info = env_state.info
     trans = replay.Transition(
         obs=obs, action=action, reward=env_state.reward, next_obs=info["final_obs"],
         discount=1.0 - info["terminated"],
         mask=1.0 - env_state.metrics.get("nan_reset", jnp.zeros(n)))
-    buffer = replay.add(ts.buffer, trans, self.groups)
+    buffer = replay.add(ts.buffer, trans, cfg.sac.replay_groups)
     stats = normalization.update(ts.obs_stats, obs) if cfg.sac.obs_norm else ts.obs_stats
     env_steps = ts.env_steps + n
 
     def do_updates(sac_state):
       def one(s, k):
-        batch = replay.sample(buffer, k, cfg.sac.batch_size, self.groups)
-        batch = jax.tree.map(lambda x: parallel.constrain(x, parallel.split(self.mesh)), batch)
+        batch = self._place(replay.sample(buffer, k, cfg.sac.batch_size, cfg.sac.replay_groups))
         batch = batch.replace(obs=self.normalize(stats, batch.obs),
                               next_obs=self.normalize(stats, batch.next_obs))
         return self.update_fn(s, batch, jax.random.fold_in(k, 1))
@@ -195,7 +179,6 @@ class Trainer:
   def _evaluate(self, actor_params, obs_stats, key, num_episodes: int):
     """Deterministic policy on `num_episodes` fresh randomised episodes, one full episode each."""
     act = lambda obs: self.eval_policy(actor_params, self.normalize(obs_stats, obs), None)
-    place = lambda x: x  # noqa: E731
-    if self.mesh is not None and num_episodes % self.mesh.size == 0:  # episodes split over devices
-      place = lambda x: parallel.constrain(x, parallel.split(self.mesh))  # noqa: E731
-    return evaluate.run_episodes(self.env, act, key, num_episodes, place=place)
+    split = self.mesh is not None and num_episodes % self.mesh.size == 0  # episodes over devices
+    return evaluate.run_episodes(self.env, act, key, num_episodes,
+                                 place=self._place if split else (lambda x: x))
