@@ -42,6 +42,7 @@ flags.DEFINE_integer("learning_starts", 10_000, "Replay prefill before learning.
 flags.DEFINE_integer("num_evals", 2, "brax evaluations (their own metric, logged).")
 flags.DEFINE_integer("eval_episodes", 1000, "Our evaluation of the final policy.")
 flags.DEFINE_integer("seed", 0, "Seed.")
+flags.DEFINE_bool("obs_norm", False, "brax's running observation normalisation (ours: --obs_norm).")
 flags.DEFINE_string("out", "", "Folder for result.json ('' = print only).")
 
 
@@ -75,7 +76,7 @@ def main(_):
       environment=train_env, num_timesteps=FLAGS.total_steps, episode_length=episode,
       num_envs=FLAGS.num_envs, num_eval_envs=128, learning_rate=3e-4, discounting=0.99,
       seed=FLAGS.seed, batch_size=FLAGS.batch_size, num_evals=FLAGS.num_evals,
-      normalize_observations=False, tau=0.005, min_replay_size=FLAGS.learning_starts,
+      normalize_observations=FLAGS.obs_norm, tau=0.005, min_replay_size=FLAGS.learning_starts,
       max_replay_size=FLAGS.buffer_size, grad_updates_per_step=updates_per_step,
       deterministic_eval=True, network_factory=network_factory, progress_fn=progress)
   wall = time.perf_counter() - t0

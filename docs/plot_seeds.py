@@ -1,0 +1,78 @@
+"""Learning curves of `bench/train_seeds.py` runs: success rate vs env steps and vs wall-clock,
+one colour per run (agent), the mean over seeds as a line and the band from the worst to the best
+seed; the periodic deterministic evaluations (dots) and training success (thin line).
+
+  python docs/plot_seeds.py results/gpu/tactile results/gpu/no_tactile --out docs/gpu_curves.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def load_run(folder: str) -> dict:
+  """Per-chunk arrays of shape (seeds, chunks) from <folder>/curves.csv, plus its config."""
+  with open(os.path.join(folder, "config.json")) as f:
+    cfg = json.load(f)
+  with open(os.path.join(folder, "curves.csv")) as f:
+    rows = list(csv.DictReader(f))
+  if not rows:
+    raise SystemExit(f"{folder}/curves.csv has no rows")
+  seeds = sorted({int(r["seed"]) for r in rows})
+  by_seed = [[r for r in rows if int(r["seed"]) == s] for s in seeds]
+  n = min(len(b) for b in by_seed)
+
+  def col(name, empty=np.nan):
+    return np.array([[float(r[name]) if r[name] != "" else empty for r in b[:n]] for b in by_seed])
+
+  return {"cfg": cfg, "steps": col("env_steps")[0], "wall": col("wall_s")[0],
+          "train": col("success"), "eval": col("eval_success"), "name": os.path.basename(folder.rstrip("/"))}
+
+
+def label(run: dict) -> str:
+  tactile = run["cfg"]["run"]["env"]["tactile"]
+  return f"{'tactile (40-D)' if tactile else 'no tactile (39-D)'}, {run['cfg']['seeds']} seeds"
+
+
+def main():
+  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("runs", nargs="+", help="train_seeds.py output folders")
+  p.add_argument("--out", required=True, help="PNG to write")
+  p.add_argument("--threshold", type=float, default=0.91)
+  p.add_argument("--title", default="")
+  a = p.parse_args()
+  fig, axes = plt.subplots(1, 2, figsize=(11, 3.9), sharey=True)
+  for i, folder in enumerate(a.runs):
+    run, c = load_run(folder), f"C{i}"
+    ev = ~np.isnan(run["eval"][0])
+    for ax, x in ((axes[0], run["steps"] / 1e6), (axes[1], run["wall"] / 60)):
+      ax.plot(x, run["train"].mean(0), color=c, lw=0.8, alpha=0.5)
+      e = run["eval"][:, ev]
+      ax.fill_between(x[ev], e.min(0), e.max(0), color=c, alpha=0.2)
+      ax.plot(x[ev], e.mean(0), color=c, marker="o", ms=3, label=label(run))
+  for ax, xl in ((axes[0], "env steps per seed (millions)"), (axes[1], "wall-clock (minutes, compile included)")):
+    ax.axhline(a.threshold, color="k", ls=":", lw=0.8)
+    ax.set_xlabel(xl)
+    ax.grid(alpha=0.3)
+  axes[0].set_ylabel("success rate")
+  axes[0].set_ylim(0, 1.02)
+  axes[0].legend(loc="lower right", fontsize=8,
+                 title="eval: mean (dots), worst-best seed (band); thin: training", title_fontsize=7)
+  if a.title:
+    fig.suptitle(a.title, fontsize=10)
+  fig.tight_layout()
+  fig.savefig(a.out, dpi=120)
+  print(f"wrote {a.out}")
+
+
+if __name__ == "__main__":
+  main()
