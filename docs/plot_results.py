@@ -1,9 +1,10 @@
-"""Plots the committed CPU ablation runs: docs/cpu_ablation.png (success vs env steps and vs
-wall-clock, every seed, both agents).
+"""Plots committed train.py runs: success vs env steps and vs wall-clock, every seed, both agents.
 
-  python docs/plot_results.py
+  python docs/plot_results.py                                   # results/cpu_ablation -> docs/cpu_ablation.png
+  python docs/plot_results.py --runs results/cpu_long --out docs/cpu_long.png --title "..."
 """
 
+import argparse
 import glob
 import json
 import os
@@ -15,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-RUNS = os.path.join(os.path.dirname(HERE), "results", "cpu_ablation")
+ROOT = os.path.dirname(HERE)
 
 
 def load(path):
@@ -26,8 +27,17 @@ def load(path):
 
 
 def main():
+  p = argparse.ArgumentParser(description="success vs env steps and wall-clock of train.py runs")
+  p.add_argument("--runs", default=os.path.join(ROOT, "results", "cpu_ablation"),
+                 help="folder of run folders (each with config.json, eval.csv, train.csv)")
+  p.add_argument("--out", default=os.path.join(HERE, "cpu_ablation.png"))
+  p.add_argument("--title", default="CPU ablation, cpu preset (dotted: paper's 0.91 after 20M steps)")
+  a = p.parse_args()
+  runs = sorted(d for d in glob.glob(os.path.join(a.runs, "*")) if os.path.isfile(os.path.join(d, "eval.csv")))
+  if not runs:
+    raise SystemExit(f"no runs with eval.csv under {a.runs}")
   fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
-  for d in sorted(glob.glob(os.path.join(RUNS, "*"))):
+  for d in runs:
     with open(os.path.join(d, "config.json")) as f:
       cfg = json.load(f)
     ev, tr = load(os.path.join(d, "eval.csv")), load(os.path.join(d, "train.csv"))
@@ -41,17 +51,16 @@ def main():
                  label=f"{'tactile' if tact else 'no tactile'}, seed {cfg['train']['seed']}")
     ax[0].plot(np.r_[0, steps], np.r_[0, succ], **style)
     ax[1].plot(np.r_[0, wall], np.r_[0, succ], **style)
-  for a, xl in zip(ax, ("env steps", "wall-clock on 2 CPU cores (min)")):
-    a.set_xlabel(xl)
-    a.set_ylabel("success rate (256 episodes)")
-    a.set_ylim(0, 1)
-    a.axhline(0.91, ls=":", c="k")
+  for axis, xl in zip(ax, ("env steps", "wall-clock on 2 CPU cores (min)")):
+    axis.set_xlabel(xl)
+    axis.set_ylabel("success rate (256 episodes)")
+    axis.set_ylim(0, 1)
+    axis.axhline(0.91, ls=":", c="k")
   ax[0].legend(fontsize=8)
-  ax[0].set_title("CPU ablation, cpu preset (dotted: paper's 0.91 after 20M steps)")
+  ax[0].set_title(a.title, fontsize=9)
   fig.tight_layout()
-  out = os.path.join(HERE, "cpu_ablation.png")
-  fig.savefig(out, dpi=110)
-  print(f"wrote {out}")
+  fig.savefig(a.out, dpi=110)
+  print(f"wrote {a.out}")
 
 
 if __name__ == "__main__":

@@ -55,7 +55,8 @@ def main():
     run, c = load_run(folder), f"C{i}"
     ev = ~np.isnan(run["eval"][0])
     for ax, x in ((axes[0], run["steps"] / 1e6), (axes[1], run["wall"] / 60)):
-      ax.plot(x, run["train"].mean(0), color=c, lw=0.8, alpha=0.5)
+      tr = ~np.isnan(run["train"]).any(0)  # chunks in which every seed finished episodes
+      ax.plot(x[tr], run["train"][:, tr].mean(0), color=c, lw=0.8, alpha=0.5)
       e = run["eval"][:, ev]
       ax.fill_between(x[ev], e.min(0), e.max(0), color=c, alpha=0.2)
       ax.plot(x[ev], e.mean(0), color=c, marker="o", ms=3, label=label(run))

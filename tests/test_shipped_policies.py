@@ -10,8 +10,10 @@ from mjx_capture import checkpoint, evaluate
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EPISODES, SEED = 64, 0
-# 3 binomial standard deviations at p ~ 0.8 with 64 episodes: 3 * sqrt(0.8 * 0.2 / 64) = 0.15.
-MARGIN = 0.15
+# The documented rate is the policy's own 1000-episode evaluation (policy.json). Over 64 episodes
+# the rate has a binomial standard deviation of sqrt(p (1 - p) / 64): 0.029 at p = 0.945 (the
+# tactile policy); 3.5 of them, 0.10, leave room for the CPU's numerics differing from the GPU's.
+MARGIN = 0.10
 
 
 def _evaluate(name):
