@@ -27,7 +27,10 @@ pack() { (cd /tmp/runs && tar czf "$OUT/.runs.tmp" --exclude=checkpoints --exclu
           && mv "$OUT/.runs.tmp" "$OUT/runs.tar.gz"); }
 (while sleep 20; do pack; done) & PACKER=$!
 # Every benchmark as its own process, all started together: their compiles overlap on the host's
-# cores, and the timed parts take turns on the GPU through the BENCH_GATE file lock.
+# cores, and the timed parts take turns on the GPU through the BENCH_GATE file lock. The other
+# processes' compiles (XLA autotunes on the GPU) still overlap a timed part, so these figures are
+# lower bounds with a wide spread (bench/RESULTS.md, session 3); the env/variants/train stages,
+# one process after another, give clean ones.
 bench_all() {
   export BENCH_GATE=/tmp/bench.gate XLA_PYTHON_CLIENT_PREALLOCATE=false
   local jobs=(
