@@ -376,6 +376,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # One H100, wall-clock to a high success rate (bench/RESULTS.md, "Learning on the GPU"): the
     # `cpu` preset's recipe, which learned fastest per update on the CPU, at the paper's batch and
     # 8x the envs; UTD 1/16 keeps updates, not physics, the bottleneck (16 updates per env step).
+    # Measured (session 3, H100, 3 seeds vmapped): 0.91-0.94 held-out success within 2-5 minutes.
     "gpu": {"sac": {"batch_size": 1024, "obs_norm": True, "critic_layer_norm": True,
                     "utd": 1 / 16, "learning_starts": 10_000},
             "train": {"num_envs": 256, "total_steps": 50_000_000, "iters_per_chunk": 50,
