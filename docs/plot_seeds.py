@@ -31,11 +31,11 @@ def load_run(folder: str) -> dict:
   by_seed = [[r for r in rows if int(r["seed"]) == s] for s in seeds]
   n = min(len(b) for b in by_seed)
 
-  def col(name, empty=np.nan):
-    return np.array([[float(r[name]) if r[name] != "" else empty for r in b[:n]] for b in by_seed])
+  def col(name):  # '' (no evaluation in that chunk) -> NaN
+    return np.array([[float(r[name] or "nan") for r in b[:n]] for b in by_seed])
 
   return {"cfg": cfg, "steps": col("env_steps")[0], "wall": col("wall_s")[0],
-          "train": col("success"), "eval": col("eval_success"), "name": os.path.basename(folder.rstrip("/"))}
+          "train": col("success"), "eval": col("eval_success")}
 
 
 def label(run: dict) -> str:
