@@ -7,8 +7,12 @@ stacks the value per device is installed below (pmap accepts a stacked leading d
 brax wraps the env in its own EpisodeWrapper / AutoResetWrapper: its auto-reset restarts every
 env from the *same* first state (no re-randomisation per episode) and our own step counter is
 not reset by it, so our env's internal truncation is disabled here (episode_length is brax's).
-The trained policy is then evaluated with our evaluator (fresh randomised episodes, same
-success rule), so the two trainers are compared on the same metric.
+The policy of every brax evaluation point is kept in memory (brax's checkpoint hook, patched
+below to copy the parameters to the host instead of writing orbax files, so that brax's clock
+carries no disk I/O) and evaluated after training with our evaluator (fresh randomised
+episodes, same success rule), so that both trainers are compared on the same metric and
+brax's wall-clock to a success rate reads off its own clock. `bench/peer_compare.py` then sets
+the two side by side.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
 from absl import app, flags  # noqa: E402
 
 from bench import common  # noqa: E402
@@ -39,8 +44,9 @@ flags.DEFINE_integer("batch_size", 1024, "Minibatch (paper: 1024).")
 flags.DEFINE_float("utd", 0.25, "Gradient updates per transition (paper 'train freq 4').")
 flags.DEFINE_integer("buffer_size", 1_000_000, "Replay capacity (paper: 1M).")
 flags.DEFINE_integer("learning_starts", 10_000, "Replay prefill before learning.")
-flags.DEFINE_integer("num_evals", 2, "brax evaluations (their own metric, logged).")
-flags.DEFINE_integer("eval_episodes", 1000, "Our evaluation of the final policy.")
+flags.DEFINE_integer("num_evals", 2, "brax evaluation points (brax's metric, logged); the "
+                     "policy of each is also scored with ours afterwards.")
+flags.DEFINE_integer("eval_episodes", 1000, "Our evaluation of each kept policy.")
 flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_bool("obs_norm", False, "brax's running observation normalisation (ours: --obs_norm).")
 flags.DEFINE_string("out", "", "Folder for result.json ('' = print only).")
@@ -71,6 +77,13 @@ def main(_):
     print(f"brax: {int(step):,} steps  {time.perf_counter() - t0:.0f} s  "
           f"eval/episode_reward {float(metrics.get('eval/episode_reward', float('nan'))):.1f}", flush=True)
 
+  kept = []  # (env_steps, wall_s, host params) at each of brax's evaluation points
+
+  def keep(path, step, params, config):
+    del path, config
+    kept.append((int(step), time.perf_counter() - t0, jax.device_get(params)))
+
+  brax_sac.checkpoint.save = keep  # brax calls it at each evaluation when checkpoint_logdir is set
   network_factory = functools.partial(sac_networks.make_sac_networks, hidden_layer_sizes=(256, 256))
   make_policy, params, _ = brax_sac.train(
       environment=train_env, num_timesteps=FLAGS.total_steps, episode_length=episode,
@@ -78,17 +91,34 @@ def main(_):
       seed=FLAGS.seed, batch_size=FLAGS.batch_size, num_evals=FLAGS.num_evals,
       normalize_observations=FLAGS.obs_norm, tau=0.005, min_replay_size=FLAGS.learning_starts,
       max_replay_size=FLAGS.buffer_size, grad_updates_per_step=updates_per_step,
-      deterministic_eval=True, network_factory=network_factory, progress_fn=progress)
+      deterministic_eval=True, network_factory=network_factory, progress_fn=progress,
+      checkpoint_logdir="(kept in memory)")
   wall = time.perf_counter() - t0
-  policy = make_policy(params, deterministic=True)
   env = CaptureEnv(cfg)
-  act = jax.vmap(lambda o: policy(o, jax.random.PRNGKey(0))[0])
-  per_ep = jax.jit(lambda k: evaluate.run_episodes(env, act, k, FLAGS.eval_episodes))(
-      jax.random.PRNGKey(FLAGS.seed + EVAL_SEED_OFFSET))
-  summary = evaluate.summarize(jax.device_get(per_ep))
+  key0 = jax.random.PRNGKey(0)
+
+  @jax.jit
+  def score(p, key):  # params are an argument: one compile for every kept policy
+    policy = make_policy(p, deterministic=True)
+    return evaluate.run_episodes(env, jax.vmap(lambda o: policy(o, key0)[0]), key,
+                                 FLAGS.eval_episodes)
+
+  eval_key = jax.random.PRNGKey(FLAGS.seed + EVAL_SEED_OFFSET)
+  curve = []
+  for steps, wall_s, p in kept:
+    s = evaluate.summarize(jax.device_get(score(p, eval_key)))
+    curve.append({"env_steps": steps, "wall_s": wall_s, "success_rate": s["success_rate"],
+                  "success_ci_low": s["success_ci95"][0], "success_ci_high": s["success_ci95"][1],
+                  "contact_rate": s["contact_rate"], "total": s["total"]})
+    print(f"brax policy at {steps:,} steps ({wall_s:.0f} s): our success {s['success_rate']:.3f}",
+          flush=True)
+  summary = evaluate.summarize(jax.device_get(score(params, eval_key)))
+  train_sps = [r["training/sps"] for r in log if "training/sps" in r]
   result = {"trainer": "brax.training.agents.sac", "wall_s": wall, "env_steps": FLAGS.total_steps,
-            "env_steps_per_s": FLAGS.total_steps / wall, "updates_per_step": updates_per_step,
-            "eval": summary, "log": log, "device": common.device_name(), "command": common.command_line()}
+            "env_steps_per_s": FLAGS.total_steps / wall,
+            "train_steps_per_s_median": float(np.median(train_sps)) if train_sps else None,
+            "updates_per_step": updates_per_step, "eval": summary, "curve": curve, "log": log,
+            "device": common.device_name(), "command": common.command_line()}
   print(f"brax SAC: {FLAGS.total_steps:,} steps in {wall:.0f} s ({FLAGS.total_steps / wall:,.0f} steps/s incl. "
         f"compile and its evals); our evaluation: success {summary['success_rate']:.3f} "
         f"[{summary['success_ci95'][0]:.3f}, {summary['success_ci95'][1]:.3f}]", flush=True)

@@ -1,6 +1,9 @@
 #!/usr/bin/env bash
 # One device call: install the carried wheels, then run the given stages, logging under $OUT.
 #   bash bench/gpu_call.sh bench "seeds:NAME:SECONDS:--flag=value,--flag=value" ...   (stages below)
+# The peer side by side (issue 4), ours then brax at the same settings, then the comparison:
+#   bash bench/gpu_call.sh "run:ours_peer:300:--preset=gpu,--critic_layer_norm=false,..." \
+#     "brax:brax_gpu:2000000:--num_envs=256,..." compare:brax_gpu:ours_peer
 # Comes back: $OUT/results.csv (bench rows), $OUT/log.txt, $OUT/runs.tar.gz (small run files,
 # re-packed every 20 s so that a command stopped at its limit still returns what it had).
 set -uo pipefail
@@ -95,6 +98,9 @@ for stage in "$@"; do
       IFS=: read -r _ name steps extra <<< "$stage"
       mkdir -p /tmp/runs/$name
       run python3 bench/brax_peer.py --out=/tmp/runs/$name --total_steps=$steps ${extra//,/ } ;;
+    compare:*)  # compare:BRAXNAME:OURSNAME  (bench/peer_compare.py over two stages of this call)
+      IFS=: read -r _ bname oname <<< "$stage"
+      run python3 bench/peer_compare.py --brax=/tmp/runs/$bname --ours=/tmp/runs/$oname --out="$OUT/results.csv" ;;
     *) echo "unknown stage $stage" | tee -a "$LOG" ;;
   esac
   cp "$LOG" /tmp/runs/log.txt; pack

@@ -45,8 +45,17 @@ def gl_defaults() -> None:
     os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
 
+HELP_FLAGS = ("--help", "-h", "-?", "--helpshort", "--helpfull")
+
+
 def parse(argv: list[str], prog: str) -> list[str]:
-  """Parses absl flags; a bad or unknown flag exits with one line naming it."""
+  """Parses absl flags; a bad or unknown flag exits with one line naming it. --help prints the
+  script's docstring and its own flags and exits 0 (absl defines --help only in app.run, which
+  we do not use, so that a bad flag stays a one-line message)."""
+  if any(a in HELP_FLAGS for a in argv[1:]):
+    doc = (sys.modules["__main__"].__doc__ or "").strip()
+    print(f"{doc}\n\nflags:\n{flags.FLAGS.main_module_help()}".lstrip())
+    sys.exit(0)
   try:
     rest = flags.FLAGS(argv)
   except flags.Error as e:

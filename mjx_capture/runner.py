@@ -200,7 +200,8 @@ def train(cfg: RunConfig, logdir: str, resume: bool = False, progress: bool = Tr
     t0 = time.perf_counter()
     per_ep = trainer.evaluate(ts.sac.actor_params, ts.obs_stats, eval_key, tc.eval_episodes)
     summary = summarize(jax.device_get(per_ep))
-    row = {"env_steps": steps, "eval_s": time.perf_counter() - t0,
+    now = time.perf_counter()
+    row = {"env_steps": steps, "wall_s": now - t_start, "eval_s": now - t0,
            **{k: v for k, v in summary.items() if not isinstance(v, list)},
            "success_ci_low": summary["success_ci95"][0], "success_ci_high": summary["success_ci95"][1]}
     eval_log.write(row)
