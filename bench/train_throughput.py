@@ -33,12 +33,14 @@ flags.DEFINE_float("utd", None, "Override the preset's update-to-data ratio.")
 flags.DEFINE_integer("buffer_size", None, "Override the preset's replay capacity.")
 flags.DEFINE_bool("tactile", True, "Tactile observation.")
 flags.DEFINE_bool("bare_env", True, "Also time the bare env at the same num_envs, same call.")
+flags.DEFINE_string("tag", "", "Suffix of the benchmark name (e.g. the XLA flags of a variant run).")
 flags.DEFINE_string("out", common.RESULTS, "CSV to append rows to ('' = do not write).")
 
 
 def main(_):
   rows = []
-  print(f"device: {common.device_name()}  jax {jax.__version__}  preset {FLAGS.preset}")
+  print(f"device: {common.device_name()}  jax {jax.__version__}  preset {FLAGS.preset}  "
+        f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
   print(f"{'num_envs':>8} {'compile_s':>9} {'train steps/s':>14} {'updates/s':>10} "
         f"{'bare env steps/s':>17} {'ratio':>6}")
   for n in map(int, FLAGS.num_envs):
@@ -59,7 +61,7 @@ def main(_):
       _, tb = common.time_fn(run, s0, jax.random.PRNGKey(1), repeats=FLAGS.chunks)
       bare = n * FLAGS.iters / tb
     print(f"{n:>8} {compile_s:>9.1f} {sps:>14,.0f} {ups:>10,.0f} {bare:>17,.0f} {sps / bare:>6.2f}", flush=True)
-    name = f"train_throughput/{FLAGS.preset}"
+    name = f"train_throughput/{FLAGS.preset}" + (f"/{FLAGS.tag}" if FLAGS.tag else "")
     rows += [(name, n, "env_steps_per_s", sps), (name, n, "updates_per_s", ups),
              (name, n, "compile_s", compile_s), (name, n, "utd", tr.effective_utd),
              (name, n, "batch_size", cfg.sac.batch_size)]
