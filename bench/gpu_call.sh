@@ -87,10 +87,11 @@ for stage in "$@"; do
     train) run python3 bench/train_throughput.py --num_envs 512,2048 --preset paper --iters 20 --out "$OUT/results.csv" ;;
     scaling) run python3 bench/scaling.py --devices 1,2,4,8 --envs_per_device 4096 --out "$OUT/results.csv" ;;
     cmdbuf)  # the latency-bound paper update loop, with and without XLA's CUDA graphs for loops
-      run python3 bench/train_throughput.py --num_envs 512 --preset paper --iters 20 --out "$OUT/results.csv"
+      run python3 bench/train_throughput.py --num_envs 512 --preset paper --iters 20 --bare_env=false \
+        --out "$OUT/results.csv"
       XLA_FLAGS="$XLA_FLAGS --xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL" run python3 \
-        bench/train_throughput.py --num_envs 512 --preset paper --iters 20 --tag cmdbuf_while \
-        --out "$OUT/results.csv" ;;
+        bench/train_throughput.py --num_envs 512 --preset paper --iters 20 --bare_env=false \
+        --tag cmdbuf_while --out "$OUT/results.csv" ;;
     trainfast) run python3 bench/train_throughput.py --num_envs 2048 --preset fast --iters 20 --out "$OUT/results.csv" ;;
     run:*)  # run:NAME:SECONDS:extra,flags,comma,separated
       IFS=: read -r _ name secs extra <<< "$stage"; secs=$(secs_or_rest "$secs")
