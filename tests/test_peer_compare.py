@@ -1,0 +1,52 @@
+"""bench/peer_compare.py reads both trainers' files and times them to the same success rate."""
+
+import csv
+import json
+
+import pytest
+
+from bench import peer_compare
+
+
+def _write_csv(path, rows):
+  with open(path, "w", newline="") as f:
+    w = csv.DictWriter(f, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+
+
+@pytest.fixture()
+def runs(tmp_path):
+  ours, brax = tmp_path / "ours", tmp_path / "brax"
+  (ours / "policy_final").mkdir(parents=True)
+  brax.mkdir()
+  _write_csv(ours / "eval.csv", [{"env_steps": 100, "wall_s": 10.0, "success_rate": 0.2},
+                                 {"env_steps": 200, "wall_s": 20.0, "success_rate": 0.85},
+                                 {"env_steps": 300, "wall_s": 30.0, "success_rate": 0.95}])
+  # The first chunk (compile) is left out of the steady-state median.
+  _write_csv(ours / "train.csv", [{"env_steps": s, "wall_s": w, "steps_per_s": v}
+                                  for s, w, v in ((100, 9.0, 1.0), (200, 19.0, 400.0),
+                                                  (300, 29.0, 600.0), (300, 30.0, 500.0))])
+  (ours / "config.json").write_text(json.dumps({"train": {"num_envs": 8}}))
+  (ours / "policy_final" / "policy.json").write_text(json.dumps({"eval": {"success_rate": 0.95,
+                                                                          "episodes": 64}}))
+  curve = [{"env_steps": 150, "wall_s": 40.0, "success_rate": 0.5},
+           {"env_steps": 300, "wall_s": 80.0, "success_rate": 0.82}]
+  (brax / "result.json").write_text(json.dumps({
+      "curve": curve, "wall_s": 90.0, "env_steps": 300, "train_steps_per_s_median": 250.0,
+      "eval": {"success_rate": 0.82, "episodes": 64}, "device": "cpu"}))
+  return str(ours), str(brax)
+
+
+def test_compare_times_both_to_the_same_success(runs):
+  ours, brax = peer_compare.load_ours(runs[0]), peer_compare.load_brax(runs[1])
+  assert ours["num_envs"] == 8 and ours["train_sps"] == 500.0
+  rows = {m: (a, b, r) for m, a, b, r in peer_compare.compare(ours, brax, [0.5, 0.8, 0.9])}
+  assert rows["wall_s_to_success_0.5"] == (20.0, 40.0, 2.0)
+  assert rows["wall_s_to_success_0.8"] == (20.0, 80.0, 4.0)
+  assert rows["wall_s_to_success_0.9"] == (30.0, None, None)  # brax never gets there
+  assert rows["train_steps_per_s"] == (500.0, 250.0, 2.0)
+  a, b, r = rows["end_to_end_steps_per_s"]
+  assert (a, b) == (10.0, 300 / 90.0) and r == pytest.approx(3.0)
+  assert rows["final_success"][:2] == (0.95, 0.82) and rows["best_success"][:2] == (0.95, 0.82)
+  assert peer_compare.first_reach(brax["curve"], 0.99) is None
