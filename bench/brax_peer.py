@@ -1,6 +1,7 @@
 """The peer, side by side: brax's own SAC trainer on our environment, paper hyperparameters.
 
-  python bench/brax_peer.py --num_envs=512 --total_steps=2000000 [--tactile=true] [--out=runs/brax]
+  python bench/brax_peer.py --num_envs=512 --total_steps=2000000 [--tactile=true] [--obs_norm=true]
+      [--critic_layer_norm=true] [--out=runs/brax]
 
 brax 0.14.2 calls `jax.device_put_replicated`, removed in jax 0.10; a one-line stand-in that
 stacks the value per device is installed below (pmap accepts a stacked leading device axis).
@@ -49,6 +50,8 @@ flags.DEFINE_integer("num_evals", 2, "brax evaluation points (brax's metric, log
 flags.DEFINE_integer("eval_episodes", 1000, "Our evaluation of each kept policy.")
 flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_bool("obs_norm", False, "brax's running observation normalisation (ours: --obs_norm).")
+flags.DEFINE_bool("critic_layer_norm", False, "LayerNorm in brax's critics (q_network_layer_norm; "
+                  "brax puts it after the ReLU, ours before: ours --critic_layer_norm).")
 flags.DEFINE_string("out", "", "Folder for result.json ('' = print only).")
 
 
@@ -84,7 +87,8 @@ def main(_):
     kept.append((int(step), time.perf_counter() - t0, jax.device_get(params)))
 
   brax_sac.checkpoint.save = keep  # brax calls it at each evaluation when checkpoint_logdir is set
-  network_factory = functools.partial(sac_networks.make_sac_networks, hidden_layer_sizes=(256, 256))
+  network_factory = functools.partial(sac_networks.make_sac_networks, hidden_layer_sizes=(256, 256),
+                                      q_network_layer_norm=FLAGS.critic_layer_norm)
   make_policy, params, _ = brax_sac.train(
       environment=train_env, num_timesteps=FLAGS.total_steps, episode_length=episode,
       num_envs=FLAGS.num_envs, num_eval_envs=128, learning_rate=3e-4, discounting=0.99,
