@@ -134,6 +134,8 @@ def test_refusals_are_one_line_messages(full_run, tmp_path):
   assert r.returncode == 0 and "--tactile" in r.stdout and "--num_envs" in r.stdout
   r = run_cli("eval.py", "--help")
   assert r.returncode == 0 and "--policy" in r.stdout and "--target_speed_scale" in r.stdout
+  r = run_cli("eval.py", f"--policy={d}/policy_final", "--camera=top")
+  assert r.returncode == 2 and "--camera=top" in r.stderr and len(r.stderr.strip().splitlines()) == 1
   r = run_cli("train.py", "--warp_speed=9")
   assert r.returncode == 2 and "warp_speed" in r.stderr
   r = run_cli("train.py", "--preset=turbo")
