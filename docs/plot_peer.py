@@ -18,6 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from bench.peer_compare import load_brax, load_ours  # noqa: E402
+from docs.plot_seeds import finish  # noqa: E402
 
 
 def main():
@@ -39,14 +40,7 @@ def main():
   for ax, xl in ((axes[0], "env steps (millions)"), (axes[1], "wall-clock (minutes, compile included)")):
     ax.set_xlabel(xl)
     ax.grid(alpha=0.3)
-  axes[0].set_ylabel("success rate (our evaluator)")
-  axes[0].set_ylim(0, 1.02)
-  axes[0].legend(loc="lower right", fontsize=8)
-  if a.title:
-    fig.suptitle(a.title, fontsize=10)
-  fig.tight_layout()
-  fig.savefig(a.out, dpi=120)
-  print(f"wrote {a.out}")
+  finish(fig, axes, "success rate (our evaluator)", a.out, a.title)
 
 
 if __name__ == "__main__":

@@ -64,15 +64,20 @@ def main():
     ax.axhline(a.threshold, color="k", ls=":", lw=0.8)
     ax.set_xlabel(xl)
     ax.grid(alpha=0.3)
-  axes[0].set_ylabel("success rate")
+  finish(fig, axes, "success rate", a.out, a.title,
+         title="eval: mean (dots), worst-best seed (band); thin: training", title_fontsize=7)
+
+
+def finish(fig, axes, ylabel: str, out: str, suptitle: str = "", **legend):
+  """The success axis, legend and title of a two-panel (steps, wall-clock) figure; writes it."""
+  axes[0].set_ylabel(ylabel)
   axes[0].set_ylim(0, 1.02)
-  axes[0].legend(loc="lower right", fontsize=8,
-                 title="eval: mean (dots), worst-best seed (band); thin: training", title_fontsize=7)
-  if a.title:
-    fig.suptitle(a.title, fontsize=10)
+  axes[0].legend(loc="lower right", fontsize=8, **legend)
+  if suptitle:
+    fig.suptitle(suptitle, fontsize=10)
   fig.tight_layout()
-  fig.savefig(a.out, dpi=120)
-  print(f"wrote {a.out}")
+  fig.savefig(out, dpi=120)
+  print(f"wrote {out}")
 
 
 if __name__ == "__main__":
