@@ -21,11 +21,16 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from absl import app, flags  # noqa: E402
 
 FLAGS = flags.FLAGS
-flags.DEFINE_string("brax", None, "Folder with brax_peer.py's result.json.", required=True)
-flags.DEFINE_string("ours", None, "train.py run folder at the same settings.", required=True)
-flags.DEFINE_list("thresholds", ["0.5", "0.8", "0.9"], "Success rates to time.")
-flags.DEFINE_string("out", "", "Append rows to this results.csv ('' = print only).")
-flags.DEFINE_string("name", "peer_gpu", "Benchmark name prefix of the rows.")
+
+
+def _define_flags():
+  """Only when run as a script: tests import this module's functions, and absl's flags are global
+  (a required flag defined at import would break every later in-process flag parse)."""
+  flags.DEFINE_string("brax", None, "Folder with brax_peer.py's result.json.", required=True)
+  flags.DEFINE_string("ours", None, "train.py run folder at the same settings.", required=True)
+  flags.DEFINE_list("thresholds", ["0.5", "0.8", "0.9"], "Success rates to time.")
+  flags.DEFINE_string("out", "", "Append rows to this results.csv ('' = print only).")
+  flags.DEFINE_string("name", "peer_gpu", "Benchmark name prefix of the rows.")
 
 
 def _rows(path):
@@ -100,4 +105,5 @@ def main(_):
 
 
 if __name__ == "__main__":
+  _define_flags()
   app.run(main)
