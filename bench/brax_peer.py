@@ -89,7 +89,7 @@ def main(_):
   brax_sac.checkpoint.save = keep  # brax calls it at each evaluation when checkpoint_logdir is set
   network_factory = functools.partial(sac_networks.make_sac_networks, hidden_layer_sizes=(256, 256),
                                       q_network_layer_norm=FLAGS.critic_layer_norm)
-  make_policy, params, _ = brax_sac.train(
+  make_policy, _, _ = brax_sac.train(
       environment=train_env, num_timesteps=FLAGS.total_steps, episode_length=episode,
       num_envs=FLAGS.num_envs, num_eval_envs=128, learning_rate=3e-4, discounting=0.99,
       seed=FLAGS.seed, batch_size=FLAGS.batch_size, num_evals=FLAGS.num_evals,
@@ -108,15 +108,16 @@ def main(_):
                                  FLAGS.eval_episodes)
 
   eval_key = jax.random.PRNGKey(FLAGS.seed + EVAL_SEED_OFFSET)
-  curve = []
+  curve, summary = [], None
   for steps, wall_s, p in kept:
-    s = evaluate.summarize(jax.device_get(score(p, eval_key)))
-    curve.append({"env_steps": steps, "wall_s": wall_s, "success_rate": s["success_rate"],
-                  "success_ci_low": s["success_ci95"][0], "success_ci_high": s["success_ci95"][1],
-                  "contact_rate": s["contact_rate"], "total": s["total"]})
-    print(f"brax policy at {steps:,} steps ({wall_s:.0f} s): our success {s['success_rate']:.3f}",
-          flush=True)
-  summary = evaluate.summarize(jax.device_get(score(params, eval_key)))
+    summary = evaluate.summarize(jax.device_get(score(p, eval_key)))
+    curve.append({"env_steps": steps, "wall_s": wall_s, "success_rate": summary["success_rate"],
+                  "success_ci_low": summary["success_ci95"][0],
+                  "success_ci_high": summary["success_ci95"][1],
+                  "contact_rate": summary["contact_rate"], "total": summary["total"]})
+    print(f"brax policy at {steps:,} steps ({wall_s:.0f} s): our success "
+          f"{summary['success_rate']:.3f}", flush=True)
+  # brax returns the parameters of its last evaluation point, so the last score is the final one.
   train_sps = [r["training/sps"] for r in log if "training/sps" in r]
   result = {"trainer": "brax.training.agents.sac", "wall_s": wall, "env_steps": FLAGS.total_steps,
             "env_steps_per_s": FLAGS.total_steps / wall,

@@ -96,9 +96,8 @@ def main(_):
   print(f"final success on {ours['final']['episodes']} / {brax['final']['episodes']} episodes "
         f"(ours / brax); brax's device: {brax.get('device', '?')}")
   if FLAGS.out:
-    out = []
+    out, n = [], ours["num_envs"]
     for m, a, b, ratio in rows:
-      n = ours["num_envs"]
       out += [(f"{FLAGS.name}/ours", n, m, a), (f"{FLAGS.name}/brax", n, m, b),
               (f"{FLAGS.name}/speedup", n, m, ratio)]
     common.append_rows([r for r in out if r[3] is not None], FLAGS.out)
