@@ -5,6 +5,7 @@
 """
 
 import argparse
+import csv
 import glob
 import json
 import os
@@ -20,10 +21,8 @@ ROOT = os.path.dirname(HERE)
 
 
 def load(path):
-  with open(path) as f:
-    header = f.readline().strip().split(",")
-    rows = [dict(zip(header, line.strip().split(","))) for line in f if line.strip()]
-  return rows
+  with open(path, newline="") as f:
+    return list(csv.DictReader(f))
 
 
 def main():
