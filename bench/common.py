@@ -41,11 +41,15 @@ def command_line() -> str:
   return "python " + " ".join(shlex.quote(a) for a in sys.argv)
 
 
-def append_rows(rows, path: str = RESULTS) -> None:
-  """Appends (benchmark, num_envs, metric, value) rows, stamped with date, device and command."""
+def append_rows(rows, path: str = RESULTS, device: str = "") -> None:
+  """Appends (benchmark, num_envs, metric, value) rows, stamped with date, device and command.
+
+  `device` names the card that made the figures when they are computed elsewhere (e.g. from a
+  GPU run's files on the CPU); by default it is this process's own device.
+  """
   new = not os.path.exists(path)
   date = datetime.date.today().isoformat()
-  dev, cmd = device_name(), command_line()
+  dev, cmd = device or device_name(), command_line()
   with open(path, "a", newline="") as f:
     w = csv.writer(f)
     if new:

@@ -4,7 +4,7 @@
 # The peer side by side (issue 4), ours then brax at the same settings, then the comparison:
 #   bash bench/gpu_call.sh "run:ours_peer:280:--preset=gpu,--tactile=true,--total_steps=2000000,..." \
 #     "brax:brax_gpu:2000000:--num_envs=256,--obs_norm=true,--critic_layer_norm=true,..." \
-#     compare:brax_gpu:ours_peer            (full commands: bench/RESULTS.md, "Not run yet")
+#     compare:brax_gpu:ours_peer            (the commands that ran: bench/RESULTS.md, "The peer on the GPU")
 # Comes back: $OUT/results.csv (bench rows), $OUT/log.txt, $OUT/runs.tar.gz (small run files,
 # re-packed every 20 s so that a command stopped at its limit still returns what it had).
 set -uo pipefail

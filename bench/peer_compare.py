@@ -69,12 +69,21 @@ def load_brax(folder):
 
 
 def compare(ours, brax, thresholds):
-  """Rows (metric, ours, brax, brax/ours or ours/brax as a speed-up of ours)."""
+  """Rows (metric, ours, brax, brax/ours or ours/brax as a speed-up of ours).
+
+  Where only one trainer reaches a success rate, the other's whole run bounds the speed-up: a
+  `min_speedup_to_success_T` row (brax never got there within its wall_s) or a
+  `max_speedup_to_success_T` row (ours never did).
+  """
   rows = []
   for t in thresholds:
     a, b = first_reach(ours["curve"], t), first_reach(brax["curve"], t)
     rows.append((f"wall_s_to_success_{t:g}", a[0] if a else None, b[0] if b else None,
                  b[0] / a[0] if a and b else None))
+    if a and not b:
+      rows.append((f"min_speedup_to_success_{t:g}", a[0], brax["wall_s"], brax["wall_s"] / a[0]))
+    elif b and not a:
+      rows.append((f"max_speedup_to_success_{t:g}", ours["wall_s"], b[0], b[0] / ours["wall_s"]))
   rows.append(("train_steps_per_s", ours["train_sps"], brax["train_sps"], ours["train_sps"] / brax["train_sps"]))
   e2e_a, e2e_b = ours["env_steps"] / ours["wall_s"], brax["env_steps"] / brax["wall_s"]
   rows.append(("end_to_end_steps_per_s", e2e_a, e2e_b, e2e_a / e2e_b))
@@ -90,9 +99,9 @@ def main(_):
   ours, brax = load_ours(FLAGS.ours), load_brax(FLAGS.brax)
   rows = compare(ours, brax, [float(t) for t in FLAGS.thresholds])
   fmt = lambda v: "-" if v is None else f"{v:,.3f}" if abs(v) < 10 else f"{v:,.0f}"  # noqa: E731
-  print(f"{'metric':28s} {'ours':>12s} {'brax':>12s} {'speed-up of ours':>17s}")
+  print(f"{'metric':30s} {'ours':>12s} {'brax':>12s} {'speed-up of ours':>17s}")
   for m, a, b, ratio in rows:
-    print(f"{m:28s} {fmt(a):>12s} {fmt(b):>12s} {fmt(ratio):>17s}")
+    print(f"{m:30s} {fmt(a):>12s} {fmt(b):>12s} {fmt(ratio):>17s}")
   print(f"final success on {ours['final']['episodes']} / {brax['final']['episodes']} episodes "
         f"(ours / brax); brax's device: {brax.get('device', '?')}")
   if FLAGS.out:
@@ -100,7 +109,8 @@ def main(_):
     for m, a, b, ratio in rows:
       out += [(f"{FLAGS.name}/ours", n, m, a), (f"{FLAGS.name}/brax", n, m, b),
               (f"{FLAGS.name}/speedup", n, m, ratio)]
-    common.append_rows([r for r in out if r[3] is not None], FLAGS.out)
+    # The card named in brax's result.json made both runs (same device call), wherever this runs.
+    common.append_rows([r for r in out if r[3] is not None], FLAGS.out, device=brax.get("device", ""))
 
 
 if __name__ == "__main__":

@@ -44,9 +44,30 @@ def test_compare_times_both_to_the_same_success(runs):
   rows = {m: (a, b, r) for m, a, b, r in peer_compare.compare(ours, brax, [0.5, 0.8, 0.9])}
   assert rows["wall_s_to_success_0.5"] == (20.0, 40.0, 2.0)
   assert rows["wall_s_to_success_0.8"] == (20.0, 80.0, 4.0)
-  assert rows["wall_s_to_success_0.9"] == (30.0, None, None)  # brax never gets there
+  assert rows["wall_s_to_success_0.9"] == (30.0, None, None)  # brax never gets there,
+  assert rows["min_speedup_to_success_0.9"] == (30.0, 90.0, 3.0)  # so its whole run bounds it
+  assert "max_speedup_to_success_0.9" not in rows and "min_speedup_to_success_0.5" not in rows
   assert rows["train_steps_per_s"] == (500.0, 250.0, 2.0)
   a, b, r = rows["end_to_end_steps_per_s"]
   assert (a, b) == (10.0, 300 / 90.0) and r == pytest.approx(3.0)
   assert rows["final_success"][:2] == (0.95, 0.82) and rows["best_success"][:2] == (0.95, 0.82)
   assert peer_compare.first_reach(brax["curve"], 0.99) is None
+
+
+def test_a_rate_only_brax_reaches_bounds_the_speed_up_from_above(runs):
+  ours, brax = peer_compare.load_ours(runs[0]), peer_compare.load_brax(runs[1])
+  ours["curve"] = [p for p in ours["curve"] if p["success_rate"] < 0.5]  # ours never gets to 0.5
+  rows = {m: (a, b, r) for m, a, b, r in peer_compare.compare(ours, brax, [0.5])}
+  assert rows["wall_s_to_success_0.5"] == (None, 40.0, None)
+  assert rows["max_speedup_to_success_0.5"] == (30.0, 40.0, pytest.approx(4 / 3))
+
+
+def test_rows_name_the_card_that_made_them(tmp_path):
+  from bench import common
+
+  path = str(tmp_path / "results.csv")
+  common.append_rows([("peer_gpu/ours", 256, "train_steps_per_s", 30318.8)], path,
+                     device="NVIDIA H100 80GB HBM3")
+  with open(path, newline="") as f:
+    (row,) = list(csv.DictReader(f))
+  assert row["device"] == "NVIDIA H100 80GB HBM3" and row["value"] == "30318.8"

@@ -1,5 +1,5 @@
-"""The shipped policies load and run on the CPU with eval.py's code; the tactile one still
-succeeds at its documented rate (policies/README.md) within a margin."""
+"""The shipped policies load and run on the CPU with eval.py's code, and each still succeeds at
+its documented rate (policies/README.md) within a margin."""
 
 import json
 import os
@@ -12,7 +12,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EPISODES, SEED = 64, 0
 # The documented rate is the policy's own 1000-episode evaluation (policy.json). Over 64 episodes
 # the rate has a binomial standard deviation of sqrt(p (1 - p) / 64): 0.029 at p = 0.945 (the
-# tactile policy); 3.5 of them, 0.10, leave room for the CPU's numerics differing from the GPU's.
+# tactile policy), 0.029 at p = 0.942 (the non-tactile one); 3.5 of them, 0.10, leave room for
+# the CPU's numerics differing from the GPU's.
 MARGIN = 0.10
 
 
@@ -34,7 +35,8 @@ def test_shipped_tactile_policy_succeeds_at_documented_rate():
   assert s["success_rate"] >= documented - MARGIN, (s["success_rate"], documented)
 
 
-def test_shipped_no_tactile_policy_loads_and_runs():
-  policy, s, _ = _evaluate("no_tactile")
+def test_shipped_no_tactile_policy_succeeds_at_documented_rate():
+  policy, s, documented = _evaluate("no_tactile")
   assert not policy.meta["tactile"] and policy.meta["obs_size"] == 39
-  assert s["episodes"] == EPISODES and 0.0 <= s["success_rate"] <= 1.0
+  assert s["episodes"] == EPISODES
+  assert s["success_rate"] >= documented - MARGIN, (s["success_rate"], documented)
