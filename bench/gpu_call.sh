@@ -100,7 +100,7 @@ for stage in "$@"; do
     seeds:*)  # seeds:NAME:SECONDS:extra,flags  (bench/train_seeds.py, several seeds in one program)
       IFS=: read -r _ name secs extra <<< "$stage"; secs=$(secs_or_rest "$secs")
       mkdir -p /tmp/runs/$name
-      run python3 bench/train_seeds.py --out=/tmp/runs/$name --time_limit_s=$secs ${extra//,/ } ;;
+      run python3 bench/train_seeds.py --out=/tmp/runs/$name --time_limit_s=$secs --results="$OUT/results.csv" ${extra//,/ } ;;
     brax:*)  # brax:NAME:STEPS:extra,flags  (bench/brax_peer.py, the peer trainer)
       IFS=: read -r _ name steps extra <<< "$stage"
       mkdir -p /tmp/runs/$name

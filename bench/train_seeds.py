@@ -6,7 +6,9 @@ ablations on one GPU within a wall-clock budget.
 Writes <out>/curves.csv (per seed and chunk: env steps, wall-clock, training success and reward
 terms; evaluation success when one ran), <out>/final.json (final deterministic evaluation of
 every seed on --final_episodes episodes with 95% CIs) and <out>/seed<i>/ (exported policies, the
-same format as train.py's). No checkpoints: a run is meant to fit one device command.
+same format as train.py's); with --results, also the final figures as rows of a results.csv
+(`bench/gpu_call.sh`'s seeds stage passes its own). No checkpoints: a run is meant to fit one
+device command.
 
 Per seed, the policy with the best periodic evaluation is kept (the last chunk is evaluated too)
 and exported as seed<i>/ ; the last policy goes to seed<i>_final/. Both are then evaluated on
@@ -37,23 +39,57 @@ from mjx_capture.runner import EVAL_SEED_OFFSET  # noqa: E402
 from mjx_capture.trainer import Trainer  # noqa: E402
 
 FLAGS = flags.FLAGS
-flags.DEFINE_bool("tactile", True, "Tactile agent (40-D) or not (39-D).")
-flags.DEFINE_integer("seeds", 3, "Seeds trained side by side (vmapped).")
-flags.DEFINE_integer("seed", 0, "Base seed; seed i uses fold_in(base, i).")
-flags.DEFINE_string("preset", "fast", "Trainer preset.")
-flags.DEFINE_integer("num_envs", None, "Envs per seed (default: the preset's).")
-flags.DEFINE_integer("total_steps", None, "Env steps per seed (default: the preset's).")
-flags.DEFINE_float("time_limit_s", 240, "Wall-clock budget, compile included.")
-flags.DEFINE_integer("eval_every", 2_000_000, "Env steps (per seed) between evaluations.")
-flags.DEFINE_integer("eval_episodes", 256, "Episodes per seed in periodic evaluations.")
-flags.DEFINE_integer("final_episodes", 1000, "Episodes per seed in the final evaluation.")
-flags.DEFINE_float("threshold", 0.91, "Success rate whose first crossing (periodic eval) is reported.")
-flags.DEFINE_integer("batch_size", None, "SAC minibatch (default: the preset's).")
-flags.DEFINE_float("utd", None, "Updates per env transition (default: the preset's).")
-flags.DEFINE_integer("learning_starts", None, "Random-action transitions before learning.")
-flags.DEFINE_integer("buffer_size", None, "Replay capacity per seed.")
-flags.DEFINE_list("sac", [], "Other SAC overrides as name=value, e.g. tau=0.01,gamma=0.98.")
-flags.DEFINE_string("out", "runs/seeds", "Output folder.")
+
+
+def _define_flags():
+  """Only when run as a script: tests import result_rows, and absl's flags are global (these
+  names, e.g. --tactile, would collide with train.py's in an in-process parse)."""
+  flags.DEFINE_bool("tactile", True, "Tactile agent (40-D) or not (39-D).")
+  flags.DEFINE_integer("seeds", 3, "Seeds trained side by side (vmapped).")
+  flags.DEFINE_integer("seed", 0, "Base seed; seed i uses fold_in(base, i).")
+  flags.DEFINE_string("preset", "fast", "Trainer preset.")
+  flags.DEFINE_integer("num_envs", None, "Envs per seed (default: the preset's).")
+  flags.DEFINE_integer("total_steps", None, "Env steps per seed (default: the preset's).")
+  flags.DEFINE_float("time_limit_s", 240, "Wall-clock budget, compile included.")
+  flags.DEFINE_integer("eval_every", 2_000_000, "Env steps (per seed) between evaluations.")
+  flags.DEFINE_integer("eval_episodes", 256, "Episodes per seed in periodic evaluations.")
+  flags.DEFINE_integer("final_episodes", 1000, "Episodes per seed in the final evaluation.")
+  flags.DEFINE_float("threshold", 0.91, "Success rate whose first crossing (periodic eval) is reported.")
+  flags.DEFINE_integer("batch_size", None, "SAC minibatch (default: the preset's).")
+  flags.DEFINE_float("utd", None, "Updates per env transition (default: the preset's).")
+  flags.DEFINE_integer("learning_starts", None, "Random-action transitions before learning.")
+  flags.DEFINE_integer("buffer_size", None, "Replay capacity per seed.")
+  flags.DEFINE_list("sac", [], "Other SAC overrides as name=value, e.g. tau=0.01,gamma=0.98.")
+  flags.DEFINE_string("out", "runs/seeds", "Output folder.")
+  flags.DEFINE_string("results", "", "Also append the final figures as rows to this results.csv "
+                      "('' = none).")
+
+
+def result_rows(out: str, name: str, num_envs: int) -> list:
+  """(benchmark, num_envs, metric, value) rows of bench/results.csv from a run folder's
+  final.json and curves.csv (throughput: the median chunk, all seeds together)."""
+  with open(os.path.join(out, "final.json")) as f:
+    final = json.load(f)
+  with open(os.path.join(out, "curves.csv"), newline="") as f:
+    chunks = [r for r in csv.DictReader(f) if r["seed"] == "0"]
+  n_seeds, ep = len(final["seeds"]), final["final_episodes"]
+  steps = [int(r["env_steps"]) for r in chunks]
+  sps = [n_seeds * (b - a) / float(r["chunk_s"]) for a, b, r in zip([0] + steps, steps, chunks)]
+  rows = []
+  for i, s in enumerate(final["seeds"]):
+    b = f"{name}_seed{i}"
+    rows += [(b, num_envs, f"best_success_rate_{ep}ep_heldout", s["success_rate"]),
+             (b, num_envs, f"last_success_rate_{ep}ep_heldout", s["last"]["success_rate"]),
+             (b, num_envs, "best_selected_at_wall_s", round(s["selected_at_wall_s"], 1)),
+             (b, num_envs, "best_selected_at_env_steps", s["selected_at_env_steps"])]
+    if s["threshold_wall_s"] is not None:
+      t = f"{final['threshold']:g}"
+      rows += [(b, num_envs, f"first_eval_ge_{t}_wall_s", round(s["threshold_wall_s"], 1)),
+               (b, num_envs, f"first_eval_ge_{t}_env_steps", s["threshold_env_steps"])]
+  n = f"{name}_{n_seeds}seeds"
+  return rows + [(n, num_envs, "train_wall_s_incl_compile", round(final["train_wall_s"], 1)),
+                 (n, num_envs, "env_steps_per_seed", final["env_steps_per_seed"]),
+                 (n, num_envs, "env_steps_per_s_all_seeds_median_chunk", float(np.median(sps)))]
 
 
 def _parse_overrides(items):
@@ -132,6 +168,7 @@ def main(_):
     if out_of_time:
       break
   train_wall = time.perf_counter() - t_start
+  curves.close()
   ev_best = jax.device_get(evaluate_seeds(best["params"], best["stats"], final_key, FLAGS.final_episodes))
   ev_last = jax.device_get(evaluate_seeds(ts.sac.actor_params, ts.obs_stats, final_key, FLAGS.final_episodes))
   final = {"train_wall_s": train_wall, "env_steps_per_seed": steps, "threshold": FLAGS.threshold,
@@ -163,7 +200,12 @@ def main(_):
   print(f"first periodic eval >= {FLAGS.threshold}: " + ", ".join(
       "never" if s["threshold_wall_s"] is None
       else f"{s['threshold_wall_s']:.0f} s / {s['threshold_env_steps']:,} steps" for s in final["seeds"]), flush=True)
+  if FLAGS.results:
+    agent = "tactile" if FLAGS.tactile else "no_tactile"
+    common.append_rows(result_rows(FLAGS.out, f"learning/{FLAGS.preset}_preset/{agent}",
+                                   cfg.train.num_envs), FLAGS.results)
 
 
 if __name__ == "__main__":
+  _define_flags()
   app.run(main)
