@@ -1,0 +1,62 @@
+"""A refactor keeps behaviour: a short fixed-seed training run gives the same parameters as the
+committed reference, which was written by the code before the package was reshaped (issue 13).
+
+Regenerate only for an intended change of numerics: MJX_CAPTURE_WRITE_REFERENCE=1 pytest this file.
+"""
+
+import os
+
+import jax
+import numpy as np
+
+from mjx_capture.config import preset
+from mjx_capture.env import CaptureEnv
+from mjx_capture.trainer import Trainer
+
+REFERENCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "reference_run.npz")
+
+
+def _config():
+  return preset("cpu", env={"tactile": True},
+                sac={"learning_starts": 100, "batch_size": 32, "buffer_size": 1000,
+                     "actor_hidden": (32, 32), "critic_hidden": (32, 32)},
+                train={"num_envs": 4, "iters_per_chunk": 25, "total_steps": 300})
+
+
+def _named(prefix, tree):
+  return {prefix + jax.tree_util.keystr(p): np.asarray(x)
+          for p, x in jax.tree_util.tree_flatten_with_path(tree)[0]}
+
+
+def reference_run() -> dict:
+  """Three chunks of the tiny tactile run, seed 0: every learned array, the observation
+  statistics and what the env and the buffer hold at the end."""
+  cfg = _config()
+  tr = Trainer(cfg, CaptureEnv(cfg.env))
+  ts = tr.init(jax.random.PRNGKey(0))
+  for _ in range(3):
+    ts, metrics = tr.train_chunk(ts)
+  out = {}
+  out.update(_named("actor", ts.sac.actor_params))
+  out.update(_named("critic", ts.sac.critic_params))
+  out.update(_named("target_critic", ts.sac.target_critic_params))
+  out["log_alpha"] = np.asarray(ts.sac.log_alpha)
+  out["updates"] = np.asarray(ts.sac.updates)
+  out["obs_mean"], out["obs_var"] = np.asarray(ts.obs_stats.mean), np.asarray(ts.obs_stats.var)
+  out["env_obs"] = np.asarray(ts.env_state.obs)
+  out["buffer_reward"] = np.asarray(ts.buffer.data.reward)
+  out["env_steps"] = np.asarray(ts.env_steps)
+  out["critic_loss"] = np.asarray(metrics["critic_loss"])
+  return out
+
+
+def test_short_run_matches_the_committed_reference():
+  got = reference_run()
+  if os.environ.get("MJX_CAPTURE_WRITE_REFERENCE"):
+    np.savez_compressed(REFERENCE, **got)
+  ref = dict(np.load(REFERENCE))
+  assert sorted(got) == sorted(ref)
+  assert int(got["updates"]) > 0 and int(got["env_steps"]) == 300
+  for k in ref:
+    # Float summation order may differ between CPUs; a behaviour change moves far more.
+    np.testing.assert_allclose(got[k], ref[k], rtol=1e-4, atol=1e-5, err_msg=k)
