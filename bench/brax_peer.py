@@ -32,10 +32,10 @@ import numpy as np  # noqa: E402
 from absl import app, flags  # noqa: E402
 
 from bench import common  # noqa: E402
-from mjx_capture import evaluate  # noqa: E402
 from mjx_capture.config import EnvConfig  # noqa: E402
-from mjx_capture.env import CaptureEnv  # noqa: E402
-from mjx_capture.runner import EVAL_SEED_OFFSET  # noqa: E402
+from mjx_capture.task.env import CaptureEnv  # noqa: E402
+from mjx_capture.training import evaluation as evaluate  # noqa: E402
+from mjx_capture.training.evaluation import EVAL_SEED_OFFSET  # noqa: E402
 
 FLAGS = flags.FLAGS
 flags.DEFINE_bool("tactile", True, "Tactile observation.")

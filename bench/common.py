@@ -15,8 +15,8 @@ import time
 import jax
 import numpy as np
 
-from mjx_capture import parallel
-from mjx_capture.env import AutoReset
+from mjx_capture.task.env import AutoReset
+from mjx_capture.training import mesh as mesh_lib
 
 RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results.csv")
 COLUMNS = ("date", "device", "benchmark", "num_envs", "metric", "value", "command")
@@ -101,21 +101,21 @@ def time_fn(fn, *args, repeats):
 
 def env_rollout(env, n, steps, mesh=None):
   """(jitted scan of `steps` auto-resetting env steps under random actions, its start state),
-  the envs split over `mesh` when given (mjx_capture/parallel.py)."""
+  the envs split over `mesh` when given (mjx_capture/training/mesh.py)."""
   benv = AutoReset(env)
-  split = parallel.split(mesh)
-  reset = jax.jit(parallel.per_device(jax.vmap(benv.reset), mesh))
-  step = parallel.per_device(jax.vmap(benv.step), mesh)
+  split = mesh_lib.batch_sharding(mesh)
+  reset = jax.jit(mesh_lib.partitioned(jax.vmap(benv.reset), mesh))
+  step = mesh_lib.partitioned(jax.vmap(benv.step), mesh)
 
   @jax.jit
   def run(s, key):
     def f(s, k):
-      a = parallel.constrain(jax.random.uniform(k, (n, 6), minval=-1.0), split)
+      a = mesh_lib.constrain(jax.random.uniform(k, (n, benv.action_size), minval=-1.0), split)
       s = step(s, a)
       return s, s.reward.mean()
     return jax.lax.scan(f, s, jax.random.split(key, steps))
 
-  return run, reset(parallel.constrain(jax.random.split(jax.random.PRNGKey(0), n), split))
+  return run, reset(mesh_lib.constrain(jax.random.split(jax.random.PRNGKey(0), n), split))
 
 
 def time_chunks(trainer, ts, chunks):
@@ -130,10 +130,10 @@ def time_chunks(trainer, ts, chunks):
     ts, m = chunk(ts)
     jax.block_until_ready(m)
     for _ in range(chunks):
-      u0 = int(ts.sac.updates)
+      u0 = int(ts.agent.updates)
       t0 = time.perf_counter()
       ts, m = chunk(ts)
       jax.block_until_ready(m)
       times.append(time.perf_counter() - t0)
-      upd.append(int(ts.sac.updates) - u0)
+      upd.append(int(ts.agent.updates) - u0)
   return compile_s, float(np.median(times)), float(np.median(upd))

@@ -22,7 +22,7 @@ from mujoco import mjx  # noqa: E402
 
 from bench import common  # noqa: E402
 from mjx_capture.config import EnvConfig  # noqa: E402
-from mjx_capture.env import CaptureEnv  # noqa: E402
+from mjx_capture.task.env import CaptureEnv  # noqa: E402
 
 FLAGS = flags.FLAGS
 flags.DEFINE_list("num_envs", ["16", "64", "256"], "Batch sizes to sweep.")

@@ -4,7 +4,7 @@
 
 Weak scaling: each device holds --envs_per_device envs, so a run over D devices steps D times as
 many. For every D: the bare env (random actions, auto-reset, one jitted lax.scan of --steps steps
-over the device mesh of mjx_capture/parallel.py) and the full trainer of the preset (envs and replay
+over the device mesh of mjx_capture/training/mesh.py) and the full trainer of the preset (envs and replay
 sharded, gradients all-reduced), compile apart, median of --repeats timed calls. The speed-up is
 relative to the one-device row of the same call. On a CPU, XLA_FLAGS=--xla_force_host_platform_device_count=N
 fakes N devices (the script then runs, but its figures say nothing about GPUs).
@@ -21,10 +21,10 @@ import jax  # noqa: E402
 from absl import app, flags  # noqa: E402
 
 from bench import common  # noqa: E402
-from mjx_capture import parallel  # noqa: E402
 from mjx_capture.config import preset  # noqa: E402
-from mjx_capture.env import CaptureEnv  # noqa: E402
-from mjx_capture.trainer import Trainer  # noqa: E402
+from mjx_capture.task.env import CaptureEnv  # noqa: E402
+from mjx_capture.training import mesh as mesh_lib  # noqa: E402
+from mjx_capture.training.trainer import Trainer  # noqa: E402
 
 FLAGS = flags.FLAGS
 flags.DEFINE_list("devices", ["1", "2", "4", "8"], "Device counts (those above the visible count are skipped).")
@@ -61,7 +61,7 @@ def main(_):
   rows, base_env, base_train = [], None, None
   for d in counts:
     n = FLAGS.envs_per_device * d
-    mesh = parallel.make_mesh(d) if d > 1 else None
+    mesh = mesh_lib.make_mesh(d) if d > 1 else None
     e_sps, e_c = env_rate(env, mesh, n)
     base_env = base_env or e_sps
     t_sps, t_c = train_rate(n, d) if FLAGS.train else (float("nan"), float("nan"))

@@ -20,8 +20,8 @@ from absl import app, flags  # noqa: E402
 
 from bench import common  # noqa: E402
 from mjx_capture.config import preset  # noqa: E402
-from mjx_capture.env import CaptureEnv  # noqa: E402
-from mjx_capture.trainer import Trainer  # noqa: E402
+from mjx_capture.task.env import CaptureEnv  # noqa: E402
+from mjx_capture.training.trainer import Trainer  # noqa: E402
 
 FLAGS = flags.FLAGS
 flags.DEFINE_list("num_envs", ["32"], "Batch sizes to sweep.")
@@ -64,7 +64,7 @@ def main(_):
     name = f"train_throughput/{FLAGS.preset}" + (f"/{FLAGS.tag}" if FLAGS.tag else "")
     rows += [(name, n, "env_steps_per_s", sps), (name, n, "updates_per_s", ups),
              (name, n, "compile_s", compile_s), (name, n, "utd", tr.effective_utd),
-             (name, n, "batch_size", cfg.sac.batch_size)]
+             (name, n, "batch_size", cfg.agent.batch_size)]
     if FLAGS.bare_env:
       rows += [(name, n, "bare_env_steps_per_s", bare), (name, n, "train_over_bare", sps / bare)]
   if FLAGS.out:

@@ -19,14 +19,33 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+def _rows(folder: str) -> list[dict]:
+  """Per seed and chunk: env steps, wall-clock, training success and the evaluation's success
+  ('' where none ran). Early runs wrote curves.csv; a multi-seed run of the training loop writes
+  train.csv and eval.csv with a `seed` column."""
+  old = os.path.join(folder, "curves.csv")
+  if os.path.exists(old):
+    with open(old) as f:
+      return list(csv.DictReader(f))
+  with open(os.path.join(folder, "train.csv")) as f:
+    rows = list(csv.DictReader(f))
+  with open(os.path.join(folder, "eval.csv")) as f:
+    evals = {(r.get("seed", "0"), r["env_steps"]): r["success_rate"] for r in csv.DictReader(f)}
+  for r in rows:
+    r.setdefault("seed", "0")
+    r["eval_success"] = evals.get((r["seed"], r["env_steps"]), "")
+  return rows
+
+
 def load_run(folder: str) -> dict:
-  """Per-chunk arrays of shape (seeds, chunks) from <folder>/curves.csv, plus its config."""
+  """Per-chunk arrays of shape (seeds, chunks) of a seeds run, plus its config."""
   with open(os.path.join(folder, "config.json")) as f:
     cfg = json.load(f)
-  with open(os.path.join(folder, "curves.csv")) as f:
-    rows = list(csv.DictReader(f))
+  if "run" not in cfg:  # a run folder's config.json is the RunConfig itself
+    cfg = {"run": cfg, "seeds": cfg["train"]["seeds"]}
+  rows = _rows(folder)
   if not rows:
-    raise SystemExit(f"{folder}/curves.csv has no rows")
+    raise SystemExit(f"{folder} has no training rows")
   seeds = sorted({int(r["seed"]) for r in rows})
   by_seed = [[r for r in rows if int(r["seed"]) == s] for s in seeds]
   n = min(len(b) for b in by_seed)

@@ -18,9 +18,10 @@ def main():
   import numpy as np
   from PIL import Image
 
-  from mjx_capture import evaluate, scripted
+  from mjx_capture import render
   from mjx_capture.config import EnvConfig
-  from mjx_capture.env import CaptureEnv
+  from mjx_capture.task import scripted
+  from mjx_capture.task.env import CaptureEnv
 
   env = CaptureEnv(EnvConfig(tactile=True))
   act = jax.vmap(lambda s: scripted.action(env, s))
@@ -36,7 +37,7 @@ def main():
   panels = []
   for t, cam in ((0, "track"), (60, "track"), (150, "track"), (499, "track")):
     one = {k: v[t:t + 1] for k, v in traj.items()}
-    panels.append(evaluate.render_frames(env, one, camera=cam, height=300, width=400)[0])
+    panels.append(render.render_frames(env, one, camera=cam, height=300, width=400)[0])
   Image.fromarray(np.concatenate(panels, axis=1)).save(args.out)
   print(f"wrote {args.out}")
 

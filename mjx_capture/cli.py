@@ -1,12 +1,25 @@
-"""Flag parsing shared by train.py and eval.py: absl flags, one-line errors, non-zero exit."""
+"""The command line: flags generated from the config dataclasses, one-line errors, quiet imports.
+
+`define_config_flags()` gives every field of EnvConfig (with its randomization and reward
+sections), SACConfig and TrainConfig a flag of its own name, typed by the field and documented by
+the field's docstring, so a new field is a flag without a second edit; `config_overrides()` reads
+back the ones the user set, as preset() overrides. Nothing here imports JAX.
+"""
 
 from __future__ import annotations
 
+import ast
+import contextlib
+import dataclasses
+import inspect
+import io
 import sys
-from typing import Callable
+import typing
+from typing import Any, Callable
 
 from absl import flags
 
+from mjx_capture import config as config_lib
 from mjx_capture.config import ConfigError
 
 EXIT_USAGE = 2
@@ -48,13 +61,14 @@ def gl_defaults() -> None:
 HELP_FLAGS = ("--help", "-h", "-?", "--helpshort", "--helpfull")
 
 
-def parse(argv: list[str], prog: str) -> list[str]:
-  """Parses absl flags; a bad or unknown flag exits with one line naming it. --help prints the
-  script's docstring and its own flags and exits 0 (absl defines --help only in app.run, which
+def parse(argv: list[str], prog: str, doc: str = "") -> list[str]:
+  """Parses absl flags; a bad or unknown flag exits with one line naming it. --help prints `doc`
+  and every flag this program defined and exits 0 (absl defines --help only in app.run, which
   we do not use, so that a bad flag stays a one-line message)."""
   if any(a in HELP_FLAGS for a in argv[1:]):
-    doc = (sys.modules["__main__"].__doc__ or "").strip()
-    print(f"{doc}\n\nflags:\n{flags.FLAGS.main_module_help()}".lstrip())
+    ours = [m for m in flags.FLAGS.flags_by_module_dict() if "mjx_capture" in m or m in ("__main__", prog)]
+    text = "\n".join(flags.FLAGS.module_help(m) for m in ours)
+    print(f"{doc.strip()}\n\nflags:\n{text}".lstrip())
     sys.exit(0)
   try:
     rest = flags.FLAGS(argv)
@@ -74,3 +88,117 @@ def guarded(main: Callable[[], int], prog: str, expected: tuple[type, ...]) -> N
   except KeyboardInterrupt:
     print(f"{prog}: interrupted", file=sys.stderr)
     sys.exit(130)
+
+
+# (section path in preset() overrides, dataclass). Nested sections of EnvConfig get no flag of
+# their own; their fields do.
+CONFIG_SECTIONS = (
+    (("env",), config_lib.EnvConfig),
+    (("env", "randomization"), config_lib.RandomizationConfig),
+    (("env", "reward"), config_lib.RewardConfig),
+    (("sac",), config_lib.SACConfig),
+    (("train",), config_lib.TrainConfig),
+)
+
+
+def field_docs(cls) -> dict[str, str]:
+  """The attribute docstrings of a dataclass (the string literal under each field)."""
+  tree = ast.parse(inspect.getsource(cls))
+  body = tree.body[0].body
+  docs = {}
+  for node, nxt in zip(body, body[1:] + [None]):
+    if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(nxt, ast.Expr) \
+        and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str):
+      docs[node.target.id] = " ".join(nxt.value.value.split())
+  return docs
+
+
+def _preset_values(path: tuple[str, ...], name: str) -> str:
+  """', '.join of 'preset: value' for the presets that set this field."""
+  out = []
+  for preset_name, sections in config_lib.PRESETS.items():
+    node: Any = sections
+    for p in path:
+      node = node.get(p, {}) if isinstance(node, dict) else {}
+    if isinstance(node, dict) and name in node:
+      out.append(f"{preset_name}: {node[name]!r}")
+  return ", ".join(out)
+
+
+def _flag_fields():
+  """(section path, field, type, element type of a tuple, docstring) of every config flag."""
+  seen = {}
+  for path, cls in CONFIG_SECTIONS:
+    hints = typing.get_type_hints(cls)
+    docs = field_docs(cls)
+    for f in dataclasses.fields(cls):
+      if dataclasses.is_dataclass(f.default):
+        continue
+      if f.name in seen:
+        raise ValueError(f"config field {f.name!r} of {cls.__name__} and {seen[f.name]} would share a flag")
+      seen[f.name] = cls.__name__
+      typ = hints[f.name]
+      elem = None
+      if typing.get_origin(typ) is tuple:
+        elem = next(a for a in typing.get_args(typ) if a is not Ellipsis)
+        typ = tuple
+      yield path, f, typ, elem, docs.get(f.name, "")
+
+
+def define_config_flags(flag_values=flags.FLAGS) -> None:
+  """One flag per config field, default None (= the preset's value). Idempotent."""
+  for path, f, typ, elem, doc in _flag_fields():
+    if f.name in flag_values:
+      continue
+    set_by = _preset_values(path, f.name)
+    default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+    shown = ",".join(map(str, default)) if typ is tuple else default
+    help_text = f"{doc} [{'.'.join(path)}; default {shown}{'; ' + set_by if set_by else ''}]"
+    choices = f.metadata.get("choices")
+    if choices:
+      flags.DEFINE_enum(f.name, None, list(choices), help_text, flag_values=flag_values)
+    elif typ is bool:
+      flags.DEFINE_bool(f.name, None, help_text, flag_values=flag_values)
+    elif typ is int:
+      flags.DEFINE_integer(f.name, None, help_text, flag_values=flag_values)
+    elif typ is float:
+      flags.DEFINE_float(f.name, None, help_text, flag_values=flag_values)
+    elif typ is tuple:
+      flags.DEFINE_list(f.name, None, help_text + f" (comma-separated {elem.__name__}s)",
+                        flag_values=flag_values)
+    else:
+      flags.DEFINE_string(f.name, None, help_text, flag_values=flag_values)
+
+
+def config_overrides(flag_values=flags.FLAGS) -> dict:
+  """The config fields the user set on the command line, nested as preset() takes them."""
+  out: dict = {}
+  for path, f, typ, elem, _ in _flag_fields():
+    value = getattr(flag_values, f.name)
+    if value is None:
+      continue
+    if typ is tuple:
+      try:
+        value = tuple(elem(v) for v in value)
+      except ValueError:
+        raise ConfigError(f"--{f.name} must be comma-separated {elem.__name__}s, got {','.join(value)}") from None
+    node = out
+    for p in path:
+      node = node.setdefault(p, {})
+    node[f.name] = value
+  return out
+
+
+def quiet_mjx_import() -> None:
+  """Imports mujoco.mjx with its "Failed to import warp" lines held back: MJX prints them on
+  stdout whenever the optional Warp backend is absent, and our users read them as errors. Any
+  other output of the import still shows."""
+  buf = io.StringIO()
+  with contextlib.redirect_stdout(buf):
+    try:
+      import mujoco.mjx  # noqa: F401
+    except ImportError:
+      pass
+  for line in buf.getvalue().splitlines():
+    if not (line.startswith("Failed to import warp") or line.startswith("Failed to import mujoco_warp")):
+      print(line)

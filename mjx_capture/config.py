@@ -11,35 +11,17 @@ deviate, the field's comment says why and the `reference` presets reproduce the 
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from typing import Any, Mapping
 
+from mjx_capture.agents.sac.config import SACConfig
+from mjx_capture.task import reward_terms
+from mjx_capture.validation import ConfigError, check, check_nonneg, check_range
+
+__all__ = ["ConfigError", "EnvConfig", "PRESETS", "RandomizationConfig", "RewardConfig", "RunConfig",
+           "SACConfig", "TrainConfig", "preset"]
+
 OBS_MODES = ("paper", "rot6d")
-
-
-class ConfigError(ValueError):
-  """A configuration value is out of its valid range."""
-
-
-def _check(cond: bool, msg: str) -> None:
-  if not cond:
-    raise ConfigError(msg)
-
-
-def _check_range(name: str, lo_hi: tuple[float, float], lo_min: float | None = None) -> None:
-  _check(len(lo_hi) == 2, f"{name} must be a (low, high) pair, got {lo_hi!r}")
-  lo, hi = lo_hi
-  _check(math.isfinite(lo) and math.isfinite(hi), f"{name} must be finite, got {lo_hi!r}")
-  _check(lo <= hi, f"{name} must have low <= high, got {lo_hi!r}")
-  if lo_min is not None:
-    _check(lo >= lo_min, f"{name} must be >= {lo_min}, got {lo_hi!r}")
-
-
-def _check_nonneg(name: str, value: Any) -> None:
-  values = value if isinstance(value, tuple) else (value,)
-  for v in values:
-    _check(math.isfinite(v) and v >= 0, f"{name} must be finite and >= 0, got {value!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,20 +56,20 @@ class RandomizationConfig:
   """Each action component is scaled by (1 + u), u ~ U(-n, n): the paper's "up to 10%"."""
 
   def __post_init__(self):
-    _check(len(self.target_pos_center) == 3, "target_pos_center must have 3 values")
-    _check(len(self.target_pos_half_range) == 3, "target_pos_half_range must have 3 values")
-    _check(len(self.gripper_start_pos) == 3, "gripper_start_pos must have 3 values")
-    _check_nonneg("target_pos_half_range", tuple(self.target_pos_half_range))
-    _check_nonneg("target_lin_vel_max", self.target_lin_vel_max)
-    _check_nonneg("target_ang_vel_max", self.target_ang_vel_max)
-    _check_range("target_mass_range", self.target_mass_range)
-    _check(self.target_mass_range[0] > 0, f"target_mass_range must be > 0, got {self.target_mass_range}")
-    _check_range("target_yaw_range", self.target_yaw_range)
-    _check(0 <= self.gripper_max_angle <= math.pi,
+    check(len(self.target_pos_center) == 3, "target_pos_center must have 3 values")
+    check(len(self.target_pos_half_range) == 3, "target_pos_half_range must have 3 values")
+    check(len(self.gripper_start_pos) == 3, "gripper_start_pos must have 3 values")
+    check_nonneg("target_pos_half_range", tuple(self.target_pos_half_range))
+    check_nonneg("target_lin_vel_max", self.target_lin_vel_max)
+    check_nonneg("target_ang_vel_max", self.target_ang_vel_max)
+    check_range("target_mass_range", self.target_mass_range)
+    check(self.target_mass_range[0] > 0, f"target_mass_range must be > 0, got {self.target_mass_range}")
+    check_range("target_yaw_range", self.target_yaw_range)
+    check(0 <= self.gripper_max_angle <= math.pi,
            f"gripper_max_angle must be in [0, pi], got {self.gripper_max_angle}")
-    _check_nonneg("obs_target_pos_noise", self.obs_target_pos_noise)
-    _check_nonneg("obs_target_vel_noise", self.obs_target_vel_noise)
-    _check(0 <= self.action_noise < 1, f"action_noise must be in [0, 1), got {self.action_noise}")
+    check_nonneg("obs_target_pos_noise", self.obs_target_pos_noise)
+    check_nonneg("obs_target_vel_noise", self.obs_target_vel_noise)
+    check(0 <= self.action_noise < 1, f"action_noise must be in [0, 1), got {self.action_noise}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,18 +91,27 @@ class RewardConfig:
   """A step is good when the total reward exceeds this (paper: 2)."""
   success_steps: int = 200
   """Consecutive good steps needed for success (paper: 200)."""
+  term_scales: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
+  """Weight of each reward term in the total, in the registry's order (distance, alignment,
+  surrounding, contact; task/reward_terms.py). 1.0 each is the paper's plain sum."""
 
   def __post_init__(self):
-    _check(isinstance(self.key_point_lattice, int) and self.key_point_lattice >= 1,
+    check(isinstance(self.key_point_lattice, int) and self.key_point_lattice >= 1,
            f"key_point_lattice must be an integer >= 1 (the key point count is its cube), "
            f"got {self.key_point_lattice!r}")
-    _check_nonneg("capture_clearance", self.capture_clearance)
-    _check(len(self.capture_quat) == 4, "capture_quat must have 4 values (w, x, y, z)")
+    check_nonneg("capture_clearance", self.capture_clearance)
+    check(len(self.capture_quat) == 4, "capture_quat must have 4 values (w, x, y, z)")
     norm = math.sqrt(sum(q * q for q in self.capture_quat))
-    _check(abs(norm - 1) < 1e-6, f"capture_quat must be a unit quaternion, got norm {norm}")
-    _check(math.isfinite(self.contact_penetration), "contact_penetration must be finite")
-    _check(-1 <= self.success_threshold <= 3, "success_threshold must be in [-1, 3]")
-    _check(self.success_steps >= 1, f"success_steps must be >= 1, got {self.success_steps}")
+    check(abs(norm - 1) < 1e-6, f"capture_quat must be a unit quaternion, got norm {norm}")
+    check(math.isfinite(self.contact_penetration), "contact_penetration must be finite")
+    check(len(self.term_scales) == len(reward_terms.TERMS),
+          f"term_scales must have {len(reward_terms.TERMS)} values ({', '.join(reward_terms.NAMES)}), "
+          f"got {self.term_scales!r}")
+    check(all(math.isfinite(s) for s in self.term_scales), f"term_scales must be finite, got {self.term_scales!r}")
+    lo, hi = reward_terms.bounds(self.term_scales)
+    check(lo <= self.success_threshold <= hi,
+          f"success_threshold must be in [{lo:g}, {hi:g}] (the total reward's range), got {self.success_threshold}")
+    check(self.success_steps >= 1, f"success_steps must be >= 1, got {self.success_steps}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,7 +120,7 @@ class EnvConfig:
 
   tactile: bool = False
   """Append the summed normal contact force on the gripper to the observation (40-D)."""
-  obs_mode: str = "paper"
+  obs_mode: str = dataclasses.field(default="paper", metadata={"choices": OBS_MODES})
   """'paper': the reference's 39/40-D world-frame layout with Euler angles. 'rot6d': the same
   quantities with each Euler triple replaced by the first two rotation-matrix columns
   (continuous; 48/49-D). See observation.py for every index."""
@@ -156,29 +147,31 @@ class EnvConfig:
   solver_ls_iterations: int = 8
   """Line-search iterations of the constraint solver."""
   randomization: RandomizationConfig = RandomizationConfig()
+  """Per-episode domain randomisation."""
   reward: RewardConfig = RewardConfig()
+  """Reward terms and the success rule."""
   model_path: str = ""
   """MJCF scene; empty = the packaged models/capture_scene.xml."""
 
   def __post_init__(self):
-    _check(isinstance(self.tactile, bool), f"tactile must be a bool, got {self.tactile!r}")
-    _check(self.obs_mode in OBS_MODES,
+    check(isinstance(self.tactile, bool), f"tactile must be a bool, got {self.tactile!r}")
+    check(self.obs_mode in OBS_MODES,
            f"unknown obs_mode {self.obs_mode!r}; choose one of {', '.join(OBS_MODES)}")
-    _check(self.timestep > 0 and math.isfinite(self.timestep),
+    check(self.timestep > 0 and math.isfinite(self.timestep),
            f"timestep must be > 0, got {self.timestep}")
-    _check(isinstance(self.substeps, int) and self.substeps >= 1,
+    check(isinstance(self.substeps, int) and self.substeps >= 1,
            f"substeps must be an integer >= 1, got {self.substeps!r}")
-    _check(isinstance(self.episode_length, int) and self.episode_length >= 1,
+    check(isinstance(self.episode_length, int) and self.episode_length >= 1,
            f"episode_length must be an integer >= 1, got {self.episode_length!r}")
-    _check(self.max_translation > 0, f"max_translation must be > 0, got {self.max_translation}")
-    _check(self.max_rotation > 0, f"max_rotation must be > 0, got {self.max_rotation}")
-    _check(len(self.target_size) == 3 and all(s > 0 for s in self.target_size),
+    check(self.max_translation > 0, f"max_translation must be > 0, got {self.max_translation}")
+    check(self.max_rotation > 0, f"max_rotation must be > 0, got {self.max_rotation}")
+    check(len(self.target_size) == 3 and all(s > 0 for s in self.target_size),
            f"target_size must be 3 positive extents, got {self.target_size!r}")
-    _check(self.condim in (1, 3), f"condim must be 1 or 3, got {self.condim}")
-    _check_nonneg("friction", self.friction)
-    _check(self.solver_iterations >= 1, "solver_iterations must be >= 1")
-    _check(self.solver_ls_iterations >= 1, "solver_ls_iterations must be >= 1")
-    _check(self.reward.success_steps <= self.episode_length,
+    check(self.condim in (1, 3), f"condim must be 1 or 3, got {self.condim}")
+    check_nonneg("friction", self.friction)
+    check(self.solver_iterations >= 1, "solver_iterations must be >= 1")
+    check(self.solver_ls_iterations >= 1, "solver_ls_iterations must be >= 1")
+    check(self.reward.success_steps <= self.episode_length,
            f"success_steps ({self.reward.success_steps}) cannot exceed episode_length "
            f"({self.episode_length})")
 
@@ -217,80 +210,6 @@ def _from_dict(cls, d: Mapping[str, Any]):
   return cls(**kwargs)
 
 
-def reference_env_config(tactile: bool = False) -> EnvConfig:
-  """The reference code's setting where it differs from our defaults (noise off, 125 key points)."""
-  return EnvConfig(
-      tactile=tactile,
-      randomization=RandomizationConfig(obs_target_pos_noise=0.0, obs_target_vel_noise=0.0,
-                                        action_noise=0.0),
-      reward=RewardConfig(key_point_lattice=5),
-  )
-
-
-def dumps(cfg) -> str:
-  return json.dumps(dataclasses.asdict(cfg), indent=2, sort_keys=True)
-
-
-@dataclasses.dataclass(frozen=True)
-class SACConfig:
-  """Soft Actor-Critic hyperparameters (paper Table I unless said otherwise)."""
-
-  actor_hidden: tuple[int, ...] = (256, 256)
-  """Actor MLP hidden sizes (paper: s x 256 x 256 x a, ReLU, tanh output)."""
-  critic_hidden: tuple[int, ...] = (256, 256)
-  """Each twin critic's hidden sizes (paper: (s+a) x 256 x 256 x 1)."""
-  critic_layer_norm: bool = False
-  """LayerNorm after each critic hidden layer (not in the paper; FastTD3/FastSAC use it)."""
-  actor_lr: float = 3e-4
-  critic_lr: float = 3e-4
-  alpha_lr: float = 3e-4
-  """Temperature learning rate (SB3, the reference's library, uses the actor's 3e-4)."""
-  init_alpha: float = 1.0
-  """Initial entropy temperature (SB3's 'auto' starts at 1.0)."""
-  target_entropy: float = -6.0
-  """Entropy target of automatic tuning; -|A| = -6 is SB3's default, the reference's value."""
-  gamma: float = 0.99
-  tau: float = 0.005
-  batch_size: int = 1024
-  buffer_size: int = 1_000_000
-  utd: float = 0.25
-  """Gradient updates per environment transition. The paper's "train frequency 4" with one
-  gradient step means one update per 4 transitions (0.25); the reference code, with 4 envs
-  sharing that schedule, did one per 16 (0.0625)."""
-  learning_starts: int = 10_000
-  """Transitions collected with uniform random actions before learning starts (SB3: 100 for
-  one env; a batched collector fills far faster, so we warm the buffer more)."""
-  obs_norm: bool = False
-  """Normalise observations by running mean/std (not in the paper)."""
-  max_grad_norm: float = 0.0
-  """Global gradient-norm clip; 0 = off (the paper and SB3 do not clip)."""
-  replay_groups: int = 1
-  """The replay buffer is split by environment into this many equal groups (env j belongs to
-  group j * groups // num_envs), each a ring of buffer_size / groups transitions, and every update
-  draws batch_size / groups transitions uniformly from each group. All groups fill at the same
-  rate, so this is stratified uniform replay, the same distribution as one group (1 = plain
-  uniform replay). A run sharded over D devices keeps each group on one device (groups must be a
-  multiple of D); train.py sets it to D unless told otherwise."""
-
-  def __post_init__(self):
-    for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha"):
-      _check(getattr(self, name) > 0, f"{name} must be > 0, got {getattr(self, name)}")
-    _check(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
-    _check(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
-    _check(self.batch_size >= 1, f"batch_size must be >= 1, got {self.batch_size}")
-    _check(self.buffer_size >= self.batch_size,
-           f"buffer_size ({self.buffer_size}) must be >= batch_size ({self.batch_size})")
-    _check(self.utd > 0, f"utd must be > 0, got {self.utd}")
-    _check(self.learning_starts >= 0, "learning_starts must be >= 0")
-    _check(self.max_grad_norm >= 0, "max_grad_norm must be >= 0")
-    _check(all(h >= 1 for h in self.actor_hidden + self.critic_hidden), "hidden sizes must be >= 1")
-    _check(self.replay_groups >= 1, f"replay_groups must be >= 1, got {self.replay_groups}")
-    _check(self.batch_size % self.replay_groups == 0,
-           f"batch_size ({self.batch_size}) must be a multiple of replay_groups ({self.replay_groups})")
-    _check(self.buffer_size % self.replay_groups == 0,
-           f"buffer_size ({self.buffer_size}) must be a multiple of replay_groups ({self.replay_groups})")
-
-
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
   """The training run: budget, batching, evaluation, checkpoints."""
@@ -300,6 +219,7 @@ class TrainConfig:
   total_steps: int = 20_000_000
   """Environment transitions to collect (paper: 40,000 episodes x 500 steps = 20M)."""
   seed: int = 0
+  """Random seed of training (evaluation draws its episodes from a disjoint key stream)."""
   iters_per_chunk: int = 200
   """Iterations (collect + insert + updates) fused into one jitted lax.scan between logs."""
   eval_every: int = 500_000
@@ -309,27 +229,39 @@ class TrainConfig:
   checkpoint_every: int = 1_000_000
   """Env steps between checkpoints (also written at the end and on Ctrl-C)."""
   keep_checkpoints: int = 3
+  """Checkpoints kept on disk (the oldest are deleted)."""
   checkpoint_buffer: bool = True
   """Include the replay buffer in checkpoints (needed for an exact resume)."""
   time_limit_s: float = 0.0
   """Wall-clock budget of the run, compile included; when reached the run ends as if its step
   budget were spent (final evaluation, export, checkpoint). 0 = no limit."""
+  seeds: int = 1
+  """Independent seeds trained side by side in one program (a leading seed axis, vmapped, as
+  purejaxrl does). Seed i of a multi-seed run starts from fold_in(PRNGKey(seed), i); one seed
+  starts from PRNGKey(seed)."""
+  heldout_episodes: int = 0
+  """At the end, score every seed's best and last policy on this many episodes drawn with a key
+  that neither training nor the periodic (selecting) evaluations use, into final.json; 0 = off."""
   devices: int = 1
   """Devices the run is data-parallel over (envs and replay split across them, one set of
   parameters, gradients averaged by XLA's collectives; see mjx_capture/parallel.py). train.py
   uses every visible device unless --devices says otherwise."""
 
   def __post_init__(self):
-    _check(self.num_envs >= 1, f"num_envs must be >= 1, got {self.num_envs}")
-    _check(self.total_steps >= 1, f"total_steps must be >= 1, got {self.total_steps}")
-    _check(self.iters_per_chunk >= 1, "iters_per_chunk must be >= 1")
-    _check(self.eval_every >= 0, "eval_every must be >= 0")
-    _check(self.eval_episodes >= 1, "eval_episodes must be >= 1")
-    _check(self.checkpoint_every >= 0, "checkpoint_every must be >= 0")
-    _check(self.keep_checkpoints >= 1, "keep_checkpoints must be >= 1")
-    _check(self.time_limit_s >= 0, "time_limit_s must be >= 0")
-    _check(self.devices >= 1, f"devices must be >= 1, got {self.devices}")
-    _check(self.num_envs % self.devices == 0,
+    check(self.num_envs >= 1, f"num_envs must be >= 1, got {self.num_envs}")
+    check(self.total_steps >= 1, f"total_steps must be >= 1, got {self.total_steps}")
+    check(self.iters_per_chunk >= 1, "iters_per_chunk must be >= 1")
+    check(self.eval_every >= 0, "eval_every must be >= 0")
+    check(self.eval_episodes >= 1, "eval_episodes must be >= 1")
+    check(self.checkpoint_every >= 0, "checkpoint_every must be >= 0")
+    check(self.keep_checkpoints >= 1, "keep_checkpoints must be >= 1")
+    check(self.time_limit_s >= 0, "time_limit_s must be >= 0")
+    check(self.devices >= 1, f"devices must be >= 1, got {self.devices}")
+    check(self.seeds >= 1, f"seeds must be >= 1, got {self.seeds}")
+    check(self.heldout_episodes >= 0, "heldout_episodes must be >= 0")
+    check(self.seeds == 1 or self.devices == 1,
+          f"seeds ({self.seeds}) > 1 runs on one device; got devices={self.devices}")
+    check(self.num_envs % self.devices == 0,
            f"num_envs ({self.num_envs}) must be a multiple of devices ({self.devices})")
 
   @property
@@ -342,16 +274,24 @@ class RunConfig:
   """Everything a training run needs; saved as config.json in the run folder."""
 
   env: EnvConfig = EnvConfig()
+  """The task."""
   sac: SACConfig = SACConfig()
+  """The learner (named `sac` in config.json since the first release; read it as `agent`)."""
   train: TrainConfig = TrainConfig()
+  """The run."""
 
   def __post_init__(self):
     g, n, d = self.sac.replay_groups, self.train.num_envs, self.train.devices
-    _check(g % d == 0, f"replay_groups ({g}) must be a multiple of devices ({d}): each device "
+    check(g % d == 0, f"replay_groups ({g}) must be a multiple of devices ({d}): each device "
            "holds whole groups of the replay buffer")
-    _check(n % g == 0, f"num_envs ({n}) must be a multiple of replay_groups ({g})")
-    _check(self.sac.buffer_size // g >= n // g,
+    check(n % g == 0, f"num_envs ({n}) must be a multiple of replay_groups ({g})")
+    check(self.sac.buffer_size // g >= n // g,
            f"buffer_size ({self.sac.buffer_size}) must hold at least one iteration ({n} transitions)")
+
+  @property
+  def agent(self) -> SACConfig:
+    """The learner's config (the training loop reads its batch, replay and schedule fields)."""
+    return self.sac
 
   def to_dict(self) -> dict:
     return dataclasses.asdict(self)
@@ -389,13 +329,26 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
 }
 
 
+def _with(base, values: Mapping[str, Any]):
+  """`base` (a config dataclass) with `values` replaced; a nested section may be a mapping."""
+  changes = {}
+  for k, v in values.items():
+    current = getattr(base, k, None)
+    changes[k] = _with(current, v) if dataclasses.is_dataclass(current) and isinstance(v, Mapping) else v
+  try:
+    return dataclasses.replace(base, **changes)
+  except TypeError as e:  # an unknown field name
+    raise ConfigError(f"{type(base).__name__}: {e}") from None
+
+
 def preset(name: str, **overrides: dict[str, Any]) -> RunConfig:
-  """A RunConfig from a named preset, with per-section overrides ({'sac': {...}, ...})."""
+  """A RunConfig from a named preset, with per-section overrides ({'sac': {...}, ...}; the env
+  section may nest {'randomization': {...}, 'reward': {...}})."""
   if name not in PRESETS:
     raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
   sections = {}
   for section, cls in (("env", EnvConfig), ("sac", SACConfig), ("train", TrainConfig)):
     values = dict(PRESETS[name].get(section, {}))
     values.update(overrides.get(section, {}))
-    sections[section] = cls(**values)
+    sections[section] = _with(cls(), values)
   return RunConfig(**sections)

@@ -17,7 +17,7 @@ import jax  # noqa: E402
 import pytest  # noqa: E402
 
 from mjx_capture.config import EnvConfig, RandomizationConfig  # noqa: E402
-from mjx_capture.env import CaptureEnv  # noqa: E402
+from mjx_capture.task.env import CaptureEnv  # noqa: E402
 
 NOISE_FREE = RandomizationConfig(obs_target_pos_noise=0.0, obs_target_vel_noise=0.0, action_noise=0.0)
 

@@ -10,10 +10,10 @@ import tempfile
 import jax
 import numpy as np
 
-from mjx_capture import checkpoint
 from mjx_capture.config import preset
-from mjx_capture.env import CaptureEnv
-from mjx_capture.trainer import Trainer
+from mjx_capture.task.env import CaptureEnv
+from mjx_capture.training import checkpoint
+from mjx_capture.training.trainer import Trainer
 
 
 def config(devices, groups):
@@ -29,7 +29,7 @@ def max_diff(a, b):
 
 
 def params(ts):
-  return (ts.sac.actor_params, ts.sac.critic_params, ts.sac.log_alpha)
+  return (ts.agent.actor_params, ts.agent.critic_params, ts.agent.log_alpha)
 
 
 def main():
@@ -42,13 +42,13 @@ def main():
          "env_shards": len(ts4.env_state.obs.sharding.device_set),
          "buffer_shards": len(ts4.buffer.data.obs.sharding.device_set),
          "params_replicated": all(x.sharding.is_fully_replicated and len(x.sharding.device_set) == 4
-                                  for x in jax.tree.leaves(ts4.sac.actor_params)),
+                                  for x in jax.tree.leaves(ts4.agent.actor_params)),
          "buffer_local_rows": [s.data.shape[0] for s in ts4.buffer.data.obs.addressable_shards]}
   for _ in range(3):
     ts1, m1 = one.train_chunk(ts1)
     ts4, m4 = four.train_chunk(ts4)
     tsp, _ = plain.train_chunk(tsp)
-  out["updates"] = int(ts4.sac.updates)
+  out["updates"] = int(ts4.agent.updates)
   out["param_diff"] = max_diff(params(ts1), params(ts4))
   out["obs_diff"] = max_diff(ts1.env_state.obs, ts4.env_state.obs)
   out["buffer_diff"] = max_diff(ts1.buffer.data, ts4.buffer.data)
@@ -66,8 +66,8 @@ def main():
   out["after_restore_diff"] = max_diff(params(restored), params(ts4))
   out["trace_counts"] = [one.trace_count, four.trace_count]
   # Evaluation splits its episodes over the mesh and gives the one-device results.
-  e1 = one.evaluate(ts4.sac.actor_params, ts4.obs_stats, key, 8)
-  e4 = four.evaluate(ts4.sac.actor_params, ts4.obs_stats, key, 8)
+  e1 = one.evaluate(ts4.agent.actor_params, ts4.obs_stats, key, 8)
+  e4 = four.evaluate(ts4.agent.actor_params, ts4.obs_stats, key, 8)
   out["eval_diff"] = max_diff(e1, e4)
   out["eval_shards"] = len(e4["mean_total"].sharding.device_set)
   print("RESULT " + json.dumps(out))

@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from mjx_capture import observation
 from mjx_capture.config import ConfigError, EnvConfig, RandomizationConfig, RewardConfig
+from mjx_capture.task import observation
 
 
 def test_defaults_are_valid_and_roundtrip_json():

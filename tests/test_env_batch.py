@@ -4,8 +4,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_capture import geometry
-from mjx_capture.env import AutoReset
+from mjx_capture.task import geometry
+from mjx_capture.task.env import AutoReset
 
 N = 64
 
@@ -110,7 +110,7 @@ def test_truncation_at_episode_length_with_final_obs(default_env):
 
 def test_spin_option_and_body_frame_actions(default_env):
   from mjx_capture.config import EnvConfig, RandomizationConfig
-  from mjx_capture.env import CaptureEnv
+  from mjx_capture.task.env import CaptureEnv
   env = CaptureEnv(EnvConfig(randomization=RandomizationConfig(target_ang_vel_max=np.radians(5),
                                                                  action_noise=0.0)),
                    scene=default_env.env.scene)

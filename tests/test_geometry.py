@@ -7,9 +7,9 @@ import pytest
 from scipy.spatial import Delaunay
 from scipy.spatial.transform import Rotation
 
-from mjx_capture import geometry, randomize
 from mjx_capture.config import EnvConfig
-from mjx_capture.scene import load_scene
+from mjx_capture.task import geometry, randomize
+from mjx_capture.task.scene import load_scene
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import pytest
 from mujoco import mjx
 from scipy.spatial.transform import Rotation
 
-from mjx_capture import observation
+from mjx_capture.task import observation
 
 
 def _xyzw(q):

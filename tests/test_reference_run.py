@@ -10,8 +10,8 @@ import jax
 import numpy as np
 
 from mjx_capture.config import preset
-from mjx_capture.env import CaptureEnv
-from mjx_capture.trainer import Trainer
+from mjx_capture.task.env import CaptureEnv
+from mjx_capture.training.trainer import Trainer
 
 REFERENCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "reference_run.npz")
 
@@ -37,11 +37,11 @@ def reference_run() -> dict:
   for _ in range(3):
     ts, metrics = tr.train_chunk(ts)
   out = {}
-  out.update(_named("actor", ts.sac.actor_params))
-  out.update(_named("critic", ts.sac.critic_params))
-  out.update(_named("target_critic", ts.sac.target_critic_params))
-  out["log_alpha"] = np.asarray(ts.sac.log_alpha)
-  out["updates"] = np.asarray(ts.sac.updates)
+  out.update(_named("actor", ts.agent.actor_params))
+  out.update(_named("critic", ts.agent.critic_params))
+  out.update(_named("target_critic", ts.agent.target_critic_params))
+  out["log_alpha"] = np.asarray(ts.agent.log_alpha)
+  out["updates"] = np.asarray(ts.agent.updates)
   out["obs_mean"], out["obs_var"] = np.asarray(ts.obs_stats.mean), np.asarray(ts.obs_stats.var)
   out["env_obs"] = np.asarray(ts.env_state.obs)
   out["buffer_reward"] = np.asarray(ts.buffer.data.reward)

@@ -5,13 +5,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_capture import geometry, rewards, scripted
+from mjx_capture.task import geometry, rewards, scripted
 
 IDENT = jnp.array([1.0, 0, 0, 0])
 
 
 def _terms(env, g_pos, g_quat, t_pos, t_quat, contact=False):
-  return {k: float(v) for k, v in rewards.terms(env._geom, jnp.asarray(g_pos, jnp.float32), g_quat,
+  return {k: float(v) for k, v in rewards.terms(env.reward_geometry, jnp.asarray(g_pos, jnp.float32), g_quat,
                                                 jnp.asarray(t_pos, jnp.float32), t_quat,
                                                 jnp.asarray(contact)).items()}
 
@@ -43,7 +43,7 @@ def test_total_is_bounded_on_random_states(clean_env):
   q = jax.random.normal(k[2], (n, 2, 4))
   q = q / jnp.linalg.norm(q, axis=-1, keepdims=True)
   c = jax.random.bernoulli(k[3], 0.5, (n,))
-  f = jax.jit(jax.vmap(lambda a, b, c_, d, e: rewards.total(rewards.terms(env._geom, a, b, c_, d, e))))
+  f = jax.jit(jax.vmap(lambda a, b, c_, d, e: rewards.total(rewards.terms(env.reward_geometry, a, b, c_, d, e))))
   tot = np.asarray(f(g_pos, q[:, 0], t_pos, q[:, 1], c))
   assert tot.min() >= -1.0 and tot.max() <= 3.0
   assert tot.max() > 1.0 and tot.min() < 0.0

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from probe_envs import PointReach
 
-from mjx_capture import sac
+from mjx_capture.agents.replay import Transition
+from mjx_capture.agents.sac import losses as sac
 from mjx_capture.config import RunConfig, SACConfig, TrainConfig
-from mjx_capture.replay import Transition
-from mjx_capture.trainer import Trainer
+from mjx_capture.training.trainer import Trainer
 
 # Temperature held (practically) fixed and tiny, so soft values equal plain values.
 PROBE = SACConfig(actor_hidden=(64, 64), critic_hidden=(64, 64), actor_lr=1e-3, critic_lr=1e-3,
@@ -115,15 +115,15 @@ def test_sac_learns_point_reach_without_retracing(reach_trainer):
   tr = reach_trainer
   ts = tr.init(jax.random.PRNGKey(1))
   key = jax.random.PRNGKey(7)
-  before = float(tr.evaluate(ts.sac.actor_params, ts.obs_stats, key, 64)["mean_total"].mean())
+  before = float(tr.evaluate(ts.agent.actor_params, ts.obs_stats, key, 64)["mean_total"].mean())
   while int(ts.env_steps) < tr.cfg.train.total_steps:
     ts, m = tr.train_chunk(ts)
-  after = float(tr.evaluate(ts.sac.actor_params, ts.obs_stats, key, 64)["mean_total"].mean())
+  after = float(tr.evaluate(ts.agent.actor_params, ts.obs_stats, key, 64)["mean_total"].mean())
   assert tr.trace_count == 1, "train_chunk re-traced"
   # 4 updates per iteration of 16 envs (utd 0.25), from the first iteration that ends at or
   # beyond learning_starts: iterations 63 (1,008 transitions) to 1,500.
   n, iters = tr.cfg.train.num_envs, tr.cfg.train.total_steps // tr.cfg.train.num_envs
   first = -(-tr.cfg.sac.learning_starts // n)
-  assert int(ts.sac.updates) == (iters - first + 1) * 4
+  assert int(ts.agent.updates) == (iters - first + 1) * 4
   # Optimal mean per-step reward is ~0.9 (the first steps are spent reaching the origin).
   assert before < 0.5 and after > 0.8, (before, after)

@@ -1,4 +1,4 @@
-"""Data-parallel training (mjx_capture/parallel.py) on 4 CPU devices, checked against the
+"""Data-parallel training (mjx_capture/training/mesh.py) on 4 CPU devices, checked against the
 one-device path: same seed and global batch -> same parameters; a 4-device checkpoint restores on
 1 device. The work runs in a fresh process (tests/sharded_worker.py) because the device count is
 fixed when JAX starts."""

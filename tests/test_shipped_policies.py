@@ -6,7 +6,8 @@ import os
 
 import pytest
 
-from mjx_capture import checkpoint, evaluate
+from mjx_capture import policy as policy_lib
+from mjx_capture.training import evaluation
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EPISODES, SEED = 64, 0
@@ -21,11 +22,11 @@ def _evaluate(name):
   path = os.path.join(ROOT, "policies", name)
   if not os.path.exists(os.path.join(path, "policy.json")):
     pytest.fail(f"no shipped policy at {path}")
-  policy = checkpoint.load_policy(path)
-  per_ep, _ = evaluate.evaluate_policy(policy, policy.env_cfg, EPISODES, SEED)
+  policy = policy_lib.load_policy(path)
+  per_ep, _ = evaluation.evaluate_policy(policy, policy.env_cfg, EPISODES, SEED)
   with open(os.path.join(path, "policy.json")) as f:
     documented = json.load(f)["eval"]["success_rate"]
-  return policy, evaluate.summarize(per_ep), documented
+  return policy, evaluation.summarize(per_ep), documented
 
 
 def test_shipped_tactile_policy_succeeds_at_documented_rate():

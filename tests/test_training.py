@@ -13,10 +13,12 @@ import jax
 import numpy as np
 import pytest
 
-from mjx_capture import checkpoint, runner
+from mjx_capture import policy as policy_lib
 from mjx_capture.config import preset
-from mjx_capture.env import CaptureEnv
-from mjx_capture.trainer import Trainer
+from mjx_capture.task.env import CaptureEnv
+from mjx_capture.training import checkpoint
+from mjx_capture.training import loop as runner
+from mjx_capture.training.trainer import Trainer
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TINY_FLAGS = ["--preset=cpu", "--num_envs=4", "--iters_per_chunk=25", "--total_steps=300",
@@ -41,12 +43,12 @@ def run_cli(script, *args, timeout=600):
 @pytest.fixture(scope="module")
 def full_run(tmp_path_factory):
   d = str(tmp_path_factory.mktemp("full"))
-  summary = runner.train(tiny_config(), d, progress=False)
+  [summary] = runner.train(tiny_config(), d, progress=False)
   return d, summary
 
 
 def _params(policy_dir):
-  return jax.tree.leaves(checkpoint.load_policy(policy_dir).params)
+  return jax.tree.leaves(policy_lib.load_policy(policy_dir).params)
 
 
 def test_short_run_writes_logs_checkpoint_and_policies(full_run):
@@ -63,7 +65,7 @@ def test_short_run_writes_logs_checkpoint_and_policies(full_run):
   kept = sorted(int(x) for x in os.listdir(os.path.join(d, "checkpoints")) if x.isdigit())
   assert kept == [100, 200, 300]  # checkpoint_every=100, keep_checkpoints=3 (cpu preset)
   assert summary["episodes"] == 4 and 0 <= summary["success_rate"] <= 1
-  meta = checkpoint.load_policy(os.path.join(d, "policy_final")).meta
+  meta = policy_lib.load_policy(os.path.join(d, "policy_final")).meta
   assert meta["obs_size"] == 39 and not meta["tactile"] and meta["trained_env_steps"] == 300
   assert os.path.getsize(os.path.join(d, "policy_final", "actor.msgpack")) < 100_000
 
@@ -74,6 +76,11 @@ def test_eval_cli_loads_the_exported_policy(full_run):
   assert r.returncode == 0, r.stderr
   out = json.loads(r.stdout.strip().splitlines()[-1])
   assert out["episodes"] == 8 and 0 <= out["success_rate"] <= 1 and "contact_rate" in out
+  assert "Failed to import" not in r.stdout + r.stderr  # MJX's optional-backend notice is held back
+  # A run folder stands for its best policy.
+  r = run_cli("eval.py", f"--policy={d}", "--episodes=4", "--json")
+  assert r.returncode == 0, r.stderr
+  assert json.loads(r.stdout.strip().splitlines()[-1])["policy"] == os.path.join(d, "policy_best")
   r = run_cli("eval.py", f"--policy={d}/policy_final", "--episodes=8", "--target_speed_scale=2",
               "--target_spin_deg=5", "--target_mass_range=1,10", "--obs_noise_scale=2")
   assert r.returncode == 0, r.stderr
@@ -132,6 +139,8 @@ def test_refusals_are_one_line_messages(full_run, tmp_path):
   assert r.returncode == 2 and "num_envs" in r.stderr and len(r.stderr.strip().splitlines()) == 1
   r = run_cli("train.py", "--help")
   assert r.returncode == 0 and "--tactile" in r.stdout and "--num_envs" in r.stdout
+  # Generated from the config dataclasses: a nested env field, with its docstring and presets.
+  assert "--action_noise" in r.stdout and "the paper's" in r.stdout and "gpu: 256" in r.stdout
   r = run_cli("eval.py", "--help")
   assert r.returncode == 0 and "--policy" in r.stdout and "--target_speed_scale" in r.stdout
   r = run_cli("eval.py", f"--policy={d}/policy_final", "--camera=top")
@@ -139,7 +148,11 @@ def test_refusals_are_one_line_messages(full_run, tmp_path):
   r = run_cli("train.py", "--warp_speed=9")
   assert r.returncode == 2 and "warp_speed" in r.stderr
   r = run_cli("train.py", "--preset=turbo")
-  assert r.returncode == 2 and "unknown preset 'turbo'" in r.stderr
+  assert r.returncode == 2 and "--preset=turbo" in r.stderr and "paper" in r.stderr
+  r = run_cli("train.py", "--term_scales=1,1")
+  assert r.returncode == 2 and "term_scales must have 4 values" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+  r = run_cli("train.py", "--actor_hidden=a,b")
+  assert r.returncode == 2 and "--actor_hidden must be comma-separated ints" in r.stderr
   r = run_cli("train.py", "--gamma=1.5")
   assert r.returncode == 2 and "gamma" in r.stderr
   r = run_cli("train.py", *TINY_FLAGS, "--tactile=true", "--resume", f"--logdir={d}")
@@ -164,7 +177,7 @@ def test_corrupt_checkpoint_and_policy_are_refused(full_run, tmp_path):
   with open(os.path.join(d, "policy_final", "actor.msgpack"), "r+b") as fh:
     fh.truncate(100)
   with pytest.raises(checkpoint.CheckpointError, match="corrupt"):
-    checkpoint.load_policy(os.path.join(d, "policy_final"))
+    policy_lib.load_policy(os.path.join(d, "policy_final"))
   # A checkpoint restored into another run's state shape is refused by the manifest check.
   other = Trainer(tiny_config(tactile=True), CaptureEnv(tiny_config(tactile=True).env))
   with pytest.raises(checkpoint.CheckpointError, match="another config"):
@@ -172,8 +185,8 @@ def test_corrupt_checkpoint_and_policy_are_refused(full_run, tmp_path):
 
 
 def test_exact_cli_spelling_parses():
-  sys.path.insert(0, ROOT)
-  import train
+  from mjx_capture.commands import train
+  train.define_flags()
   train.FLAGS(["train.py", "--tactile=true", "--num_envs=512"])
   try:
     cfg = train.build_config("/nonexistent")
@@ -204,7 +217,7 @@ def test_eval_cli_renders_video(full_run, tmp_path):
 
 
 def test_replay_refuses_a_buffer_that_cannot_fit():
-  from mjx_capture import replay
+  from mjx_capture.agents import replay
 
   class Device:
     device_kind = "Fake GPU"

@@ -42,16 +42,16 @@ def replicated(mesh: Optional[Mesh]) -> Optional[NamedSharding]:
   return None if mesh is None else NamedSharding(mesh, P())
 
 
-def split(mesh: Optional[Mesh]) -> Optional[NamedSharding]:
+def batch_sharding(mesh: Optional[Mesh]) -> Optional[NamedSharding]:
   """Leading axis split over the devices."""
   return None if mesh is None else NamedSharding(mesh, P(AXIS))
 
 
 def trainer_state_shardings(abstract_state: Any, mesh: Mesh) -> Any:
   """The sharding of every leaf of a TrainerState (given as its jax.eval_shape)."""
-  rep, sp = replicated(mesh), split(mesh)
+  rep, sp = replicated(mesh), batch_sharding(mesh)
   return abstract_state.replace(
-      sac=jax.tree.map(lambda _: rep, abstract_state.sac),
+      agent=jax.tree.map(lambda _: rep, abstract_state.agent),
       env_state=jax.tree.map(lambda _: sp, abstract_state.env_state),
       buffer=abstract_state.buffer.replace(
           data=jax.tree.map(lambda _: sp, abstract_state.buffer.data),
@@ -60,7 +60,7 @@ def trainer_state_shardings(abstract_state: Any, mesh: Mesh) -> Any:
       key=rep, env_steps=rep, iteration=rep)
 
 
-def per_device(fn, mesh: Optional[Mesh]):
+def partitioned(fn, mesh: Optional[Mesh]):
   """`fn` over a batch (leading axis), with its inputs and outputs pinned to the split sharding
   so that XLA partitions the batched work along that axis; the identity when there is no mesh.
 
@@ -69,7 +69,7 @@ def per_device(fn, mesh: Optional[Mesh]):
   """
   if mesh is None:
     return fn
-  sp = split(mesh)
+  sp = batch_sharding(mesh)
 
   def wrapped(*args):
     return constrain(fn(*constrain(args, sp)), sp)

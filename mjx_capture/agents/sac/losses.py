@@ -1,4 +1,4 @@
-"""Soft Actor-Critic: loss factories returning pure closures, and one pure update step.
+"""Soft Actor-Critic: state, loss factories returning pure closures, and one pure update step.
 
 Follows brax's `sac/losses.py` shape: `make_losses(...)` builds closures over the networks and
 the config; `make_update(...)` returns `update(state, batch, key) -> (state, metrics)`, pure and
@@ -14,9 +14,9 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from mjx_capture import networks
-from mjx_capture.config import SACConfig
-from mjx_capture.replay import Transition
+from mjx_capture.agents.replay import Transition
+from mjx_capture.agents.sac import networks
+from mjx_capture.agents.sac.config import SACConfig
 
 
 @flax.struct.dataclass
@@ -57,9 +57,9 @@ def init(cfg: SACConfig, nets: Networks, key: jax.Array) -> SACState:
   actor_params = nets.actor.init(ka, obs)
   critic_params = nets.critic.init(kc, obs, act)
   log_alpha = jnp.log(jnp.asarray(cfg.init_alpha, jnp.float32))
-  a_opt, c_opt, t_opt = make_optimizers(cfg)
+  actor_opt, critic_opt, alpha_opt = make_optimizers(cfg)
   return SACState(actor_params, critic_params, critic_params, log_alpha,
-                  a_opt.init(actor_params), c_opt.init(critic_params), t_opt.init(log_alpha),
+                  actor_opt.init(actor_params), critic_opt.init(critic_params), alpha_opt.init(log_alpha),
                   jnp.zeros((), jnp.int32))
 
 
@@ -99,30 +99,31 @@ def make_update(cfg: SACConfig, nets: Networks) -> Callable:
   """update(state, batch, key) -> (state, metrics): one critic, actor, temperature and target
   step (SB3's order: critics on the current temperature, then actor, then temperature)."""
   critic_loss, actor_loss, alpha_loss = make_losses(cfg, nets)
-  a_opt, c_opt, t_opt = make_optimizers(cfg)
+  actor_opt, critic_opt, alpha_opt = make_optimizers(cfg)
 
   def update(state: SACState, batch: Transition, key: jax.Array):
-    kc, ka = jax.random.split(key)
+    k_critic, k_actor = jax.random.split(key)
     alpha = jnp.exp(state.log_alpha)
 
-    (_, cm), cg = jax.value_and_grad(critic_loss, has_aux=True)(
-        state.critic_params, state.target_critic_params, state.actor_params, alpha, batch, kc)
-    c_upd, critic_opt = c_opt.update(cg, state.critic_opt, state.critic_params)
-    critic_params = optax.apply_updates(state.critic_params, c_upd)
+    (_, critic_metrics), critic_grad = jax.value_and_grad(critic_loss, has_aux=True)(
+        state.critic_params, state.target_critic_params, state.actor_params, alpha, batch, k_critic)
+    step, critic_opt_state = critic_opt.update(critic_grad, state.critic_opt, state.critic_params)
+    critic_params = optax.apply_updates(state.critic_params, step)
 
-    (_, am), ag = jax.value_and_grad(actor_loss, has_aux=True)(
-        state.actor_params, critic_params, alpha, batch, ka)
-    a_upd, actor_opt = a_opt.update(ag, state.actor_opt, state.actor_params)
-    actor_params = optax.apply_updates(state.actor_params, a_upd)
+    (_, actor_metrics), actor_grad = jax.value_and_grad(actor_loss, has_aux=True)(
+        state.actor_params, critic_params, alpha, batch, k_actor)
+    step, actor_opt_state = actor_opt.update(actor_grad, state.actor_opt, state.actor_params)
+    actor_params = optax.apply_updates(state.actor_params, step)
 
-    (_, tm), tg = jax.value_and_grad(alpha_loss, has_aux=True)(state.log_alpha, am.pop("logp"))
-    t_upd, alpha_opt = t_opt.update(tg, state.alpha_opt, state.log_alpha)
-    log_alpha = optax.apply_updates(state.log_alpha, t_upd)
+    logp = actor_metrics.pop("logp")
+    (_, alpha_metrics), alpha_grad = jax.value_and_grad(alpha_loss, has_aux=True)(state.log_alpha, logp)
+    step, alpha_opt_state = alpha_opt.update(alpha_grad, state.alpha_opt, state.log_alpha)
+    log_alpha = optax.apply_updates(state.log_alpha, step)
 
     target = optax.incremental_update(critic_params, state.target_critic_params, cfg.tau)
-    new = SACState(actor_params, critic_params, target, log_alpha, actor_opt, critic_opt,
-                   alpha_opt, state.updates + 1)
-    return new, {**cm, **am, **tm, "alpha": alpha}
+    new = SACState(actor_params, critic_params, target, log_alpha, actor_opt_state, critic_opt_state,
+                   alpha_opt_state, state.updates + 1)
+    return new, {**critic_metrics, **actor_metrics, **alpha_metrics, "alpha": alpha}
 
   return update
 

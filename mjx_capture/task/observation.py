@@ -12,7 +12,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mjx_capture import geometry
+from mjx_capture.task import geometry
 
 # (name, meaning). Orientation entries have 3 values (Euler) in 'paper' mode and 6 in 'rot6d'.
 _ENTRIES = (
@@ -64,7 +64,7 @@ def size(obs_mode: str, tactile: bool) -> int:
 
 
 def describe(obs_mode: str = "paper", tactile: bool = True) -> str:
-  """A printable index table (used in docs and `python -m mjx_capture.observation`)."""
+  """A printable index table (used in docs and `python -m mjx_capture.task.observation`)."""
   rows = [f"{'index':>7}  {'name':<15} meaning"]
   for e in layout(obs_mode, tactile):
     idx = f"{e.start}" if e.stop - e.start == 1 else f"{e.start}-{e.stop - 1}"
@@ -75,7 +75,8 @@ def describe(obs_mode: str = "paper", tactile: bool = True) -> str:
 def build(obs_mode: str, tactile: bool, *, gripper_pos, gripper_quat, gripper_linvel,
           gripper_angvel, target_pos, target_quat, target_linvel, target_angvel, closest_vec,
           touch) -> jax.Array:
-  """Concatenates the quantities in layout order (single instance)."""
+  """The named parts, concatenated in `layout`'s order (single instance): the table above is the
+  only place the order lives, and a part of the wrong size fails here at trace time."""
   if obs_mode == "paper":
     g_rot = geometry.quat_to_euler(gripper_quat)
     t_rot = geometry.quat_to_euler(target_quat)
@@ -85,12 +86,20 @@ def build(obs_mode: str, tactile: bool, *, gripper_pos, gripper_quat, gripper_li
     rt = geometry.quat_to_mat(target_quat)
     g_rot, t_rot = geometry.mat_to_rot6d(rg), geometry.mat_to_rot6d(rt)
     r_rot = geometry.mat_to_rot6d(rg.T @ rt)
-  parts = [gripper_pos, g_rot, gripper_linvel, gripper_angvel, target_pos, t_rot,
-           target_pos - gripper_pos, r_rot, target_linvel, target_angvel,
-           target_linvel - gripper_linvel, target_angvel - gripper_angvel, closest_vec]
-  if tactile:
-    parts.append(jnp.reshape(touch, (1,)))
-  return jnp.concatenate(parts)
+  parts = {
+      "gripper_pos": gripper_pos, "gripper_rot": g_rot, "gripper_linvel": gripper_linvel,
+      "gripper_angvel": gripper_angvel, "target_pos": target_pos, "target_rot": t_rot,
+      "rel_pos": target_pos - gripper_pos, "rel_rot": r_rot, "target_linvel": target_linvel,
+      "target_angvel": target_angvel, "rel_linvel": target_linvel - gripper_linvel,
+      "rel_angvel": target_angvel - gripper_angvel, "closest_vec": closest_vec,
+      "touch": jnp.reshape(touch, (1,)),
+  }
+  entries = layout(obs_mode, tactile)
+  for e in entries:
+    if parts[e.name].shape != (e.stop - e.start,):
+      raise ValueError(f"observation part {e.name!r} has shape {parts[e.name].shape}, "
+                       f"the layout gives {e.stop - e.start} values")
+  return jnp.concatenate([parts[e.name] for e in entries])
 
 
 if __name__ == "__main__":

@@ -7,8 +7,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mjx_capture import geometry
 from mjx_capture.config import RandomizationConfig
+from mjx_capture.task import geometry
 
 
 class EpisodeParams(NamedTuple):

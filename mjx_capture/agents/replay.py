@@ -16,6 +16,10 @@ import flax.struct
 import jax
 import jax.numpy as jnp
 
+# The buffer may take at most this share of a device's free memory: the env batch, the networks,
+# their optimiser state and XLA's scratch space need the rest.
+MAX_MEMORY_FRACTION = 0.8
+
 
 @flax.struct.dataclass
 class Transition:
@@ -46,7 +50,7 @@ def check_fits(capacity: int, obs_size: int, action_size: int, device: Any = Non
   stats = dev.memory_stats() if hasattr(dev, "memory_stats") else None
   if stats and "bytes_limit" in stats:
     free = stats["bytes_limit"] - stats.get("bytes_in_use", 0)
-    if need > 0.8 * free:
+    if need > MAX_MEMORY_FRACTION * free:
       raise MemoryError(
           f"replay buffer of {capacity:,} transitions needs {need / 2**30:.2f} GiB but "
           f"{dev.device_kind} has {free / 2**30:.2f} GiB free; lower --buffer_size")

@@ -20,9 +20,11 @@ import jax.numpy as jnp
 from brax.envs.base import Env, State, Wrapper
 from mujoco import mjx
 
-from mjx_capture import geometry, observation, randomize, rewards
 from mjx_capture.config import EnvConfig
-from mjx_capture.scene import Scene, load_scene
+from mjx_capture.task import contacts, geometry, observation, randomize, rewards
+from mjx_capture.task.scene import Scene, load_scene
+
+ACTION_SIZE = 6  # translation (3) and rotation vector (3) of the gripper, body frame
 
 # Per-step quantities copied to `metrics` (floats), so that wrappers and loggers see them all.
 # Per-episode running sums (info['sums']): divide by the step count for episode means.
@@ -30,6 +32,13 @@ SUM_KEYS = rewards.TERMS + ("total", "in_contact", "enclosed", "touch")
 METRIC_KEYS = rewards.TERMS + ("total", "distance_m", "angle_rad", "touch", "in_contact",
                                "enclosed", "success", "streak", "longest_streak",
                                "first_success_step", "nan_reset")
+# What a finished episode reports (AutoReset's info['episode']), and over which episodes each is
+# averaged: None = all, a key = only those where that key is 1 (the step of first success means
+# something only in successful episodes). Loggers and evaluation take their keys from here.
+EPISODE_METRICS: dict[str, str | None] = {
+    "success": None, "longest_streak": None, "first_success_step": "success", "mean_total": None,
+    **{f"mean_{t}": None for t in rewards.TERMS}, "mean_in_contact": None, "mean_touch": None,
+}
 
 
 class CaptureEnv(Env):
@@ -41,7 +50,7 @@ class CaptureEnv(Env):
     sc, ids = self.scene, self.scene.ids
     self._model = sc.mjx_model
     self._template = mjx.make_data(self._model)
-    self._geom = rewards.RewardGeometry(
+    self.reward_geometry = rewards.RewardGeometry(
         capture_pos=jnp.asarray(sc.capture_pos, jnp.float32),
         capture_quat=jnp.asarray(cfg.reward.capture_quat, jnp.float32),
         hull_a=jnp.asarray(sc.hull_a, jnp.float32),
@@ -62,7 +71,7 @@ class CaptureEnv(Env):
 
   @property
   def action_size(self) -> int:
-    return 6
+    return ACTION_SIZE
 
   @property
   def backend(self) -> str:
@@ -73,7 +82,7 @@ class CaptureEnv(Env):
     return self.cfg.control_dt
 
   # ------------------------------------------------------------------ helpers
-  def _model_for_mass(self, mass: jax.Array):
+  def model_for_mass(self, mass: jax.Array):
     """The MJX model with this episode's target mass: mass, inertia and the mass-dependent
     constants mj_setConst would give (inverse weights scale as 1/mass for a fixed shape)."""
     m, sc, ids = self._model, self.scene, self.scene.ids
@@ -86,7 +95,7 @@ class CaptureEnv(Env):
         dof_invweight0=m.dof_invweight0.at[dof].multiply(scale),
     )
 
-  def _target_state(self, data):
+  def target_state(self, data):
     i, v = self.scene.ids.target_qpos, self.scene.ids.target_qvel
     pos, quat = data.qpos[i:i + 3], data.qpos[i + 3:i + 7]
     linvel = data.qvel[v:v + 3]
@@ -95,17 +104,13 @@ class CaptureEnv(Env):
 
   def in_contact(self, data) -> jax.Array:
     """Any gripper-target contact with signed distance below the configured threshold."""
-    c = data._impl.contact
     ids = self.scene.ids
-    g0, g1 = c.geom[:, 0], c.geom[:, 1]
-    pair = (jnp.isin(g0, ids.gripper_geoms) & (g1 == ids.target_geom)) | (
-        jnp.isin(g1, ids.gripper_geoms) & (g0 == ids.target_geom))
-    return jnp.any(pair & (c.dist < self.cfg.reward.contact_penetration))
+    return contacts.between(data, ids.gripper_geoms, ids.target_geom, self.cfg.reward.contact_penetration)
 
   def _observe(self, key, gripper_pos, gripper_quat, gripper_linvel, gripper_angvel, data,
                touch) -> jax.Array:
     rc = self.cfg.randomization
-    t_pos, t_quat, t_lin, t_ang = self._target_state(data)
+    t_pos, t_quat, t_lin, t_ang = self.target_state(data)
     k1, k2, k3 = jax.random.split(key, 3)
     t_pos = t_pos + jax.random.uniform(k1, (3,), minval=-1) * rc.obs_target_pos_noise
     t_lin = t_lin + jax.random.uniform(k2, (3,), minval=-1) * rc.obs_target_vel_noise
@@ -122,7 +127,7 @@ class CaptureEnv(Env):
   # ------------------------------------------------------------------ reset / step
   def reset(self, rng: jax.Array) -> State:
     k_params, k_obs, k_next = jax.random.split(rng, 3)
-    p = randomize.draw(k_params, self.cfg.randomization, self._geom.capture_quat)
+    p = randomize.draw(k_params, self.cfg.randomization, self.reward_geometry.capture_quat)
     ids = self.scene.ids
     qpos = jnp.zeros(self._model.nq).at[ids.target_qpos:ids.target_qpos + 3].set(p.target_pos)
     qpos = qpos.at[ids.target_qpos + 3:ids.target_qpos + 7].set(p.target_quat)
@@ -138,7 +143,7 @@ class CaptureEnv(Env):
         mocap_quat=self._template.mocap_quat.at[ids.mocap].set(p.gripper_quat))
     zero3 = jnp.zeros(3)
     obs = self._observe(k_obs, g_pos, p.gripper_quat, zero3, zero3, data, jnp.zeros(()))
-    named = rewards.terms(self._geom, g_pos, p.gripper_quat, p.target_pos, p.target_quat,
+    named = rewards.terms(self.reward_geometry, g_pos, p.gripper_quat, p.target_pos, p.target_quat,
                           jnp.zeros((), bool))
     streak = rewards.streak_init()
     metrics = {k: jnp.zeros(()) for k in METRIC_KEYS}
@@ -162,7 +167,7 @@ class CaptureEnv(Env):
     cfg, ids = self.cfg, self.scene.ids
     rng, k_act, k_obs = jax.random.split(state.info["rng"], 3)
     a = jnp.clip(action, -1.0, 1.0)
-    a = a * (1.0 + jax.random.uniform(k_act, (6,), minval=-1) * cfg.randomization.action_noise)
+    a = a * (1.0 + jax.random.uniform(k_act, (ACTION_SIZE,), minval=-1) * cfg.randomization.action_noise)
 
     data0 = state.pipeline_state
     g_pos0, g_quat0 = data0.mocap_pos[ids.mocap], data0.mocap_quat[ids.mocap]
@@ -172,7 +177,7 @@ class CaptureEnv(Env):
         geometry.quat_mul(g_quat0, geometry.quat_from_rotvec(cfg.max_rotation * a[3:])))
     data = data0.replace(mocap_pos=data0.mocap_pos.at[ids.mocap].set(g_pos),
                          mocap_quat=data0.mocap_quat.at[ids.mocap].set(g_quat))
-    model = self._model_for_mass(state.info["target_mass"])
+    model = self.model_for_mass(state.info["target_mass"])
     for _ in range(cfg.substeps):  # static, small: unrolled
       data = mjx.step(model, data)
 
@@ -185,9 +190,9 @@ class CaptureEnv(Env):
     g_ang = geometry.quat_angvel(g_quat0, g_quat, cfg.control_dt)
     touch = data.sensordata[ids.total_touch_adr]
     contact = self.in_contact(data)
-    t_pos, t_quat, _, _ = self._target_state(data)
-    named = rewards.terms(self._geom, g_pos, g_quat, t_pos, t_quat, contact)
-    reward = jnp.where(bad, 0.0, rewards.total(named))
+    t_pos, t_quat, _, _ = self.target_state(data)
+    named = rewards.terms(self.reward_geometry, g_pos, g_quat, t_pos, t_quat, contact)
+    reward = jnp.where(bad, 0.0, rewards.total(named, cfg.reward.term_scales))
 
     step = state.info["step"] + 1
     streak = rewards.streak_update(state.info["streak"], reward, step,
@@ -212,10 +217,14 @@ class CaptureEnv(Env):
     return state.replace(pipeline_state=data, obs=obs, reward=reward,
                          done=truncated.astype(jnp.float32), metrics=metrics, info=info)
 
-  # ------------------------------------------------------------------ conveniences
-  def link_touch(self, data) -> jax.Array:
-    """Per-link touch readings, in the order of `scene.ids.link_touch_names`."""
-    return data.sensordata[self.scene.ids.link_touch_adr]
+
+def episode_summary(state: State) -> dict:
+  """Last-step metrics plus per-episode means of the summed quantities (`mean_*`)."""
+  out = dict(state.metrics)
+  if "sums" in state.info:
+    steps = jnp.maximum(state.info["step"], 1).astype(jnp.float32)
+    out.update({f"mean_{k}": v / steps for k, v in state.info["sums"].items()})
+  return out
 
 
 class AutoReset(Wrapper):
@@ -227,17 +236,8 @@ class AutoReset(Wrapper):
   def reset(self, rng: jax.Array) -> State:
     state = self.env.reset(rng)
     state.info["final_obs"] = state.obs
-    state.info["episode"] = self._episode_summary(state)
+    state.info["episode"] = episode_summary(state)
     return state
-
-  @staticmethod
-  def _episode_summary(state: State) -> dict:
-    """Last-step metrics plus per-episode means of the summed quantities (`mean_*`)."""
-    out = dict(state.metrics)
-    if "sums" in state.info:
-      steps = jnp.maximum(state.info["step"], 1).astype(jnp.float32)
-      out.update({f"mean_{k}": v / steps for k, v in state.info["sums"].items()})
-    return out
 
   def step(self, state: State, action: jax.Array) -> State:
     state = self.env.step(state, action)
@@ -254,7 +254,7 @@ class AutoReset(Wrapper):
     carried = {k: v for k, v in state.info.items() if k not in own}
     new_info = jax.tree.map(pick, {k: fresh.info[k] for k in carried}, carried)
     new_info.update(truncation=state.info["truncation"], terminated=state.info["terminated"],
-                    final_obs=state.obs, episode=self._episode_summary(state))
+                    final_obs=state.obs, episode=episode_summary(state))
     return state.replace(
         pipeline_state=jax.tree.map(pick, fresh.pipeline_state, state.pipeline_state),
         obs=pick(fresh.obs, state.obs), info=new_info)

@@ -10,31 +10,33 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from mjx_capture import geometry
-from mjx_capture.env import CaptureEnv
+from mjx_capture.task import geometry
+from mjx_capture.task.env import CaptureEnv
 
 
 def capture_pose(env: CaptureEnv, target_pos, target_quat):
   """Gripper pose that puts the target centre at the capture point, aligned."""
-  q = geometry.quat_mul(target_quat, geometry.quat_conj(env._geom.capture_quat))
-  pos = target_pos - geometry.quat_to_mat(q) @ env._geom.capture_pos
+  q = geometry.quat_mul(target_quat, geometry.quat_conj(env.reward_geometry.capture_quat))
+  pos = target_pos - geometry.quat_to_mat(q) @ env.reward_geometry.capture_pos
   return pos, q
 
 
 def action(env: CaptureEnv, state, standoff: float = 0.12, align_tol: float = 0.15,
-           gain: float = 1.0) -> jax.Array:
-  """One action in [-1, 1]^6 for a single (unbatched) env state."""
+           lateral_tol: float = 0.01, gain: float = 1.0) -> jax.Array:
+  """One action in [-1, 1]^6 for a single (unbatched) env state. It holds `standoff` m in front
+  of the capture pose until within `align_tol` rad of the capture orientation and `lateral_tol` m
+  of the approach line, then moves in; `gain` scales the proportional step."""
   cfg, ids = env.cfg, env.scene.ids
   d = state.pipeline_state
   g_pos, g_quat = d.mocap_pos[ids.mocap], d.mocap_quat[ids.mocap]
-  t_pos, t_quat, t_vel, _ = env._target_state(d)
+  t_pos, t_quat, t_vel, _ = env.target_state(d)
   # Aim where the target will be after this step.
   p_goal, q_goal = capture_pose(env, t_pos + t_vel * cfg.control_dt, t_quat)
   rot_err = geometry.quat_to_rotvec(geometry.quat_mul(geometry.quat_conj(g_quat), q_goal))
   rg_goal = geometry.quat_to_mat(q_goal)
   # Back off along the approach axis while misaligned or far off the approach line.
   lateral = jnp.linalg.norm((rg_goal.T @ (g_pos - p_goal))[jnp.array([0, 2])])
-  far = (jnp.linalg.norm(rot_err) > align_tol) | (lateral > 0.01)
+  far = (jnp.linalg.norm(rot_err) > align_tol) | (lateral > lateral_tol)
   aim = p_goal - rg_goal[:, 1] * jnp.where(far, standoff, 0.0)
   move_body = geometry.quat_to_mat(g_quat).T @ (aim - g_pos)
   a_pos = gain * move_body / cfg.max_translation

@@ -1,6 +1,7 @@
 """Reward terms (paper Sec. III-C) and the success streak (paper Sec. IV-A); single instance.
 
-Each term is returned by name so it can be logged; the total is their plain sum in [-1, 3].
+Each term is returned by name so it can be logged; the total is their sum, each scaled by its
+entry of `RewardConfig.term_scales` (the registry: reward_terms.py; 1.0 each = the paper's sum).
 """
 
 from __future__ import annotations
@@ -10,9 +11,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mjx_capture import geometry
+from mjx_capture.task import geometry, reward_terms
 
-TERMS = ("distance", "alignment", "surrounding", "contact")
+TERMS = reward_terms.NAMES
 
 
 class RewardGeometry(NamedTuple):
@@ -52,8 +53,10 @@ def terms(geom: RewardGeometry, gripper_pos, gripper_quat, target_pos, target_qu
   }
 
 
-def total(named: dict[str, jax.Array]) -> jax.Array:
-  return sum(named[t] for t in TERMS)
+def total(named: dict[str, jax.Array], scales: tuple[float, ...] | None = None) -> jax.Array:
+  """The scaled sum of the registry's terms (scales: RewardConfig.term_scales; None = 1.0 each)."""
+  scales = scales or (1.0,) * len(TERMS)
+  return sum(s * named[t] if s != 1.0 else named[t] for s, t in zip(scales, TERMS))
 
 
 class Streak(NamedTuple):

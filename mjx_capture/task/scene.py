@@ -14,10 +14,10 @@ from typing import Optional
 import mujoco
 import numpy as np
 
-from mjx_capture import geometry
 from mjx_capture.config import EnvConfig
+from mjx_capture.task import geometry
 
-_MODELS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models")
+_MODELS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "models")
 DEFAULT_MODEL = os.path.join(_MODELS_DIR, "capture_scene.xml")
 
 GRIPPER_BODY = "gripper"

@@ -1,30 +1,20 @@
-"""Checkpoints (orbax, full train state) and exported policies (msgpack + JSON, never pickle).
+"""Checkpoints of the full train state (orbax). Exported policies live in mjx_capture/policy.py.
 
 A checkpoint stores the flattened leaves of the TrainerState with orbax's atomic CheckpointManager
 (written to a temporary folder and renamed, the last N kept) plus a JSON manifest of every leaf's
 shape and dtype and the run config. Restoring checks the manifest against the state the current
 config builds, so a checkpoint of another run, a truncated write or a corrupt file is refused
 with a message instead of a traceback from deep inside JAX.
-
-An exported policy is a folder with `policy.json` (network sizes, observation layout, env config,
-provenance) and `actor.msgpack` (flax-serialised actor parameters and observation statistics).
 """
 
 from __future__ import annotations
 
-import json
 import os
 from typing import Any, Optional
 
-import flax.serialization
 import jax
 import jax.numpy as jnp
 import numpy as np
-
-from mjx_capture import networks, observation
-from mjx_capture.config import EnvConfig
-
-POLICY_FORMAT = "mjx-capture-policy/1"
 
 
 class CheckpointError(RuntimeError):
@@ -128,81 +118,3 @@ def restore(directory: str, template: Any, step: Optional[int] = None) -> tuple[
   if exclude:
     restored = restored.replace(**{k: getattr(template, k) for k in exclude})
   return restored, meta
-
-
-# ---------------------------------------------------------------------------- exported policies
-
-
-def export_policy(directory: str, actor_params: Any, obs_stats: Any, env_cfg: EnvConfig,
-                  actor_hidden: tuple[int, ...], obs_norm: bool, extra: Optional[dict] = None) -> None:
-  os.makedirs(directory, exist_ok=True)
-  payload = {"params": actor_params,
-             "obs_mean": obs_stats.mean, "obs_var": obs_stats.var, "obs_count": obs_stats.count}
-  blob = flax.serialization.to_bytes(jax.device_get(payload))
-  meta = {
-      "format": POLICY_FORMAT,
-      "obs_size": observation.size(env_cfg.obs_mode, env_cfg.tactile),
-      "action_size": 6,
-      "tactile": env_cfg.tactile,
-      "obs_mode": env_cfg.obs_mode,
-      "obs_layout": [[e.name, e.start, e.stop] for e in observation.layout(env_cfg.obs_mode, env_cfg.tactile)],
-      "actor_hidden": list(actor_hidden),
-      "obs_norm": obs_norm,
-      "env": env_cfg.to_dict(),
-      **(extra or {}),
-  }
-  tmp = os.path.join(directory, ".actor.msgpack.tmp")
-  with open(tmp, "wb") as f:
-    f.write(blob)
-  os.replace(tmp, os.path.join(directory, "actor.msgpack"))
-  with open(os.path.join(directory, "policy.json.tmp"), "w") as f:
-    json.dump(meta, f, indent=2, sort_keys=True)
-  os.replace(os.path.join(directory, "policy.json.tmp"), os.path.join(directory, "policy.json"))
-
-
-class LoadedPolicy:
-  """An exported policy: `act(obs) -> action` (deterministic), plus its metadata."""
-
-  def __init__(self, meta: dict, params: Any, obs_mean, obs_var):
-    self.meta = meta
-    self.env_cfg = EnvConfig.from_dict(meta["env"])
-    self.actor = networks.Actor(meta["action_size"], tuple(meta["actor_hidden"]))
-    self.params = params
-    self.obs_mean, self.obs_var = jnp.asarray(obs_mean), jnp.asarray(obs_var)
-    self.obs_norm = bool(meta["obs_norm"])
-
-  def act(self, obs: jax.Array) -> jax.Array:
-    if self.obs_norm:
-      from mjx_capture import normalization
-      obs = normalization.normalize(normalization.RunningStats(self.obs_mean, self.obs_var, 0.0), obs)
-    mean, _ = self.actor.apply(self.params, obs)
-    return networks.deterministic_action(mean)
-
-
-def load_policy(directory: str) -> LoadedPolicy:
-  meta_path = os.path.join(directory, "policy.json")
-  blob_path = os.path.join(directory, "actor.msgpack")
-  for p in (meta_path, blob_path):
-    if not os.path.isfile(p):
-      raise CheckpointError(f"not an exported policy: {p} is missing")
-  try:
-    with open(meta_path) as f:
-      meta = json.load(f)
-  except (OSError, json.JSONDecodeError) as e:
-    raise CheckpointError(f"{meta_path} is not valid JSON ({e})") from None
-  if meta.get("format") != POLICY_FORMAT:
-    raise CheckpointError(f"{meta_path}: unknown policy format {meta.get('format')!r}")
-  actor = networks.Actor(meta["action_size"], tuple(meta["actor_hidden"]))
-  n = meta["obs_size"]
-  template = {"params": actor.init(jax.random.PRNGKey(0), jnp.zeros((1, n))),
-              "obs_mean": np.zeros(n, np.float32), "obs_var": np.zeros(n, np.float32),
-              "obs_count": np.zeros((), np.float32)}
-  try:
-    with open(blob_path, "rb") as f:
-      payload = flax.serialization.from_bytes(template, f.read())
-  except Exception as e:  # msgpack raises various errors on truncated/garbage input
-    raise CheckpointError(f"{blob_path} is corrupt or does not match policy.json ({type(e).__name__}: {e})") from None
-  for a, b in zip(jax.tree.leaves(payload["params"]), jax.tree.leaves(template["params"])):
-    if np.shape(a) != np.shape(b):
-      raise CheckpointError(f"{blob_path}: parameter shapes do not match policy.json's network sizes")
-  return LoadedPolicy(meta, payload["params"], payload["obs_mean"], payload["obs_var"])

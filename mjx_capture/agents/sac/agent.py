@@ -1,0 +1,36 @@
+"""The SAC learner as an `Agent` (agents/base.py): networks, losses and update bundled."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from mjx_capture.agents.base import Agent
+from mjx_capture.agents.sac import losses, networks
+from mjx_capture.agents.sac.config import SACConfig
+
+
+def make_agent(cfg: SACConfig, obs_size: int, action_size: int) -> Agent:
+  nets = losses.Networks(cfg, obs_size, action_size)
+  deterministic = losses.make_policy(nets, deterministic=True)
+  return Agent(
+      init=lambda key: losses.init(cfg, nets, key),
+      update=losses.make_update(cfg, nets),
+      explore=losses.make_policy(nets, deterministic=False),
+      act=lambda params, obs: deterministic(params, obs, None),
+      policy_params=lambda state: state.actor_params,
+      policy_meta={"agent": "sac", "action_size": action_size, "actor_hidden": list(cfg.actor_hidden)},
+  )
+
+
+def inference(meta: dict):
+  """(init_params(key, obs_size), act(params, obs)) of an exported SAC policy's actor."""
+  actor = networks.Actor(meta["action_size"], tuple(meta["actor_hidden"]))
+
+  def init_params(key, obs_size: int):
+    return actor.init(key, jnp.zeros((1, obs_size)))
+
+  def act(params, obs):
+    mean, _ = actor.apply(params, obs)
+    return networks.deterministic_action(mean)
+
+  return init_params, act

@@ -1,0 +1,134 @@
+"""Evaluate an exported policy on freshly randomised episodes.
+
+  python eval.py --policy runs/cpu_tactile_s0/policy_best --episodes 1000 --seed 0 [--json] [--video out.mp4]
+  python eval.py --policy runs/cpu_tactile_s0          # a run folder: its best policy
+
+Also installed as `mjx-capture-eval`.
+
+Out-of-distribution flags change the episodes (not the policy): --target_speed_scale,
+--target_spin_deg, --target_mass_range, --obs_noise_scale.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+from absl import flags
+
+from mjx_capture import cli
+
+FLAGS = flags.FLAGS
+PROG = "eval.py"
+
+
+def define_flags() -> None:
+  """eval.py's flags (idempotent: tests import this module)."""
+  if "policy" in FLAGS:
+    return
+  flags.DEFINE_string("policy", None, "Exported policy folder (policy.json + actor.msgpack), or a run folder "
+                      "(its policy_best/; for several seeds the best seed's).")
+  flags.DEFINE_integer("episodes", 1000, "Randomised episodes, all run in parallel.")
+  flags.DEFINE_integer("seed", 0, "Seed of the episodes' randomisation.")
+  flags.DEFINE_bool("json", False, "Print one JSON object instead of the table.")
+  flags.DEFINE_string("video", None, "Render episodes off-screen to this .mp4 (or .gif).")
+  flags.DEFINE_integer("video_episodes", 1, "How many episodes the video shows (one after another).")
+  flags.DEFINE_enum("camera", "track", ["track", "side", "behind"],
+                    "Camera of the video: track (follows the pair), side or behind.")
+  flags.DEFINE_enum("tactile", None, ["true", "false"], "Expected observation layout; refused if the policy differs.")
+  flags.DEFINE_float("target_speed_scale", 1.0, "Scale the target's start linear speed range (OOD: 2).")
+  flags.DEFINE_float("target_spin_deg", None, "Target start spin up to this rate, deg/s (OOD: 5).")
+  flags.DEFINE_list("target_mass_range", None, "Target mass range lo,hi in kg (OOD: 1,10 or 100,1000).")
+  flags.DEFINE_float("obs_noise_scale", 1.0, "Scale the observation noise on target position/velocity.")
+
+
+def eval_env_config(base):
+  r = base.randomization
+  changes = {"target_lin_vel_max": r.target_lin_vel_max * FLAGS.target_speed_scale,
+             "obs_target_pos_noise": r.obs_target_pos_noise * FLAGS.obs_noise_scale,
+             "obs_target_vel_noise": r.obs_target_vel_noise * FLAGS.obs_noise_scale}
+  if FLAGS.target_spin_deg is not None:
+    changes["target_ang_vel_max"] = math.radians(FLAGS.target_spin_deg)
+  if FLAGS.target_mass_range is not None:
+    try:
+      lo, hi = (float(x) for x in FLAGS.target_mass_range)
+    except ValueError:
+      got = ",".join(FLAGS.target_mass_range)
+      raise ValueError(f"--target_mass_range must be two numbers lo,hi, got {got}") from None
+    changes["target_mass_range"] = (lo, hi)
+  return base.replace(randomization=dataclasses.replace(r, **changes))
+
+
+def main() -> int:
+  import numpy as np
+
+  if FLAGS.video:
+    cli.gl_defaults()  # before mujoco is imported
+  cli.quiet_mjx_import()
+  from mjx_capture import policy as policy_lib
+  from mjx_capture import render
+  from mjx_capture.task import reward_terms
+  from mjx_capture.training import evaluation
+
+  if not FLAGS.policy:
+    raise ValueError("--policy is required (a folder written by train.py, e.g. runs/<run>/policy_best)")
+  if FLAGS.episodes < 1:
+    raise ValueError(f"--episodes must be >= 1, got {FLAGS.episodes}")
+  path = policy_lib.best_policy_dir(FLAGS.policy)
+  policy = policy_lib.load_policy(path)
+  if FLAGS.tactile is not None and (FLAGS.tactile == "true") != policy.meta["tactile"]:
+    want = "tactile (40-D)" if FLAGS.tactile == "true" else "non-tactile (39-D)"
+    have = "tactile" if policy.meta["tactile"] else "non-tactile"
+    raise ValueError(f"{FLAGS.policy} is a {have} policy ({policy.meta['obs_size']}-D observations); "
+                     f"--tactile={FLAGS.tactile} asks for a {want} one")
+  env_cfg = eval_env_config(policy.env_cfg)
+  per_ep, env = evaluation.evaluate_policy(policy, env_cfg, FLAGS.episodes, FLAGS.seed,
+                                         record=bool(FLAGS.video))
+  traj = None
+  if FLAGS.video:
+    per_ep, traj = per_ep
+  s = evaluation.summarize(per_ep)
+  s.update(policy=path, tactile=policy.meta["tactile"], seed=FLAGS.seed,
+           target_speed_scale=FLAGS.target_speed_scale, obs_noise_scale=FLAGS.obs_noise_scale,
+           target_spin_deg=math.degrees(env_cfg.randomization.target_ang_vel_max),
+           target_mass_range=list(env_cfg.randomization.target_mass_range))
+  if traj is not None:
+    frames = []
+    for e in range(min(FLAGS.video_episodes, FLAGS.episodes)):
+      frames += render.render_frames(env, traj, episode=e, camera=FLAGS.camera)
+    render.write_video(frames, FLAGS.video)
+    s["video"] = FLAGS.video
+  if FLAGS.json:
+    print(json.dumps({k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+                      for k, v in s.items()}))
+  else:
+    lo, hi = s["success_ci95"]
+    print(f"policy            {path} ({'tactile' if s['tactile'] else 'no tactile'})")
+    print(f"episodes          {s['episodes']} (seed {FLAGS.seed})")
+    print(f"success rate      {s['success_rate']:.3f}  (95% CI {lo:.3f}-{hi:.3f})")
+    print(f"contact rate      {s['contact_rate']:.4f} of steps; {s['episodes_with_contact']:.3f} of episodes touch")
+    print(f"first success     step {s['first_success_step']:.1f} (mean over successful episodes)")
+    print(f"longest streak    {s['longest_streak']:.1f} steps (mean)")
+    terms = reward_terms.NAMES + ("total",)
+    print("reward terms      " + "  ".join(f"{k} {s[k]:+.3f}" for k in terms))
+    if traj is not None:
+      print(f"video             {FLAGS.video}")
+  return 0
+
+
+def run(argv=None) -> None:
+  """The command: `python eval.py ...` and the `mjx-capture-eval` console script."""
+  import sys
+
+  from mjx_capture.training.checkpoint import CheckpointError
+
+  argv = list(sys.argv if argv is None else argv)
+  cli.xla_workarounds()
+  define_flags()
+  cli.parse(argv, PROG, __doc__)
+  cli.guarded(main, PROG, (CheckpointError, ValueError, RuntimeError))
+
+
+if __name__ == "__main__":
+  run()

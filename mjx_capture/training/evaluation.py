@@ -1,0 +1,90 @@
+"""Deterministic batched evaluation of soft-capture episodes, and its summary with 95% intervals.
+
+`run_episodes` plays one full episode in each of N freshly randomised envs (vmapped, one
+lax.scan) and returns the env's per-episode metrics (task/env.py: EPISODE_METRICS); `summarize`
+turns them into rates with 95% confidence intervals. Rendering lives in mjx_capture/render.py.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, Optional
+
+import jax
+import numpy as np
+
+from mjx_capture.task.env import EPISODE_METRICS, CaptureEnv, episode_summary
+
+PER_EPISODE_KEYS = tuple(EPISODE_METRICS)
+# Per-step quantities a recorded trajectory keeps (besides the poses needed to render it).
+RECORDED_KEYS = ("total", "distance", "alignment", "surrounding", "contact", "touch", "streak", "success")
+# Evaluation keys never overlap the training key stream; held-out scoring uses twice the offset.
+EVAL_SEED_OFFSET = 1_000_003
+
+
+def run_episodes(env: CaptureEnv, act: Callable, key: jax.Array, num_episodes: int,
+                 record: bool = False, place: Callable = lambda x: x):
+  """act(obs_batch) -> action_batch. Returns per-episode metrics (and, with `record`, the
+  per-step trajectory of every env: gripper pose, target qpos, reward terms, touch). `place`
+  pins the batched state to a sharding (the trainer splits episodes over its device mesh)."""
+  state = place(jax.vmap(env.reset)(place(jax.random.split(key, num_episodes))))
+
+  def f(s, _):
+    s = place(jax.vmap(env.step)(s, act(s.obs)))
+    out = None
+    if record:
+      ids = env.scene.ids
+      ps = s.pipeline_state
+      out = {"mocap_pos": ps.mocap_pos[:, ids.mocap], "mocap_quat": ps.mocap_quat[:, ids.mocap],
+             "qpos": ps.qpos, **{k: s.metrics[k] for k in RECORDED_KEYS}}
+    return s, out
+
+  state, traj = jax.lax.scan(f, state, None, env.cfg.episode_length)
+  ep = episode_summary(state)
+  per_episode = {k: ep[k] for k in PER_EPISODE_KEYS if k in ep}
+  return (per_episode, traj) if record else per_episode
+
+
+def evaluate_policy(policy, env_cfg, episodes: int, seed: int, record: bool = False,
+                    env: Optional[CaptureEnv] = None):
+  """Plays `episodes` randomised episodes of an exported policy (policy.LoadedPolicy); returns
+  per-episode metrics (and trajectories with `record`) and the env."""
+  env = env or CaptureEnv(env_cfg)
+  if env.observation_size != policy.meta["obs_size"]:
+    raise ValueError(f"policy expects {policy.meta['obs_size']}-D observations, env gives "
+                     f"{env.observation_size}-D")
+  run = jax.jit(lambda k: run_episodes(env, policy.act, k, episodes, record))
+  return jax.device_get(run(jax.random.PRNGKey(seed))), env
+
+
+def wilson_interval(successes: float, n: int, z: float = 1.959964) -> tuple[float, float]:
+  """95% Wilson score interval of a binomial proportion (good at 0 and 1, unlike Wald)."""
+  if n == 0:
+    return (math.nan, math.nan)
+  p = successes / n
+  denom = 1 + z * z / n
+  centre = (p + z * z / (2 * n)) / denom
+  half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+  return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def summarize(per_episode: dict) -> dict:
+  """Host-side summary of run_episodes output: success rate with 95% CI, contact, and the mean
+  of every episode metric (over the episodes its EPISODE_METRICS condition selects)."""
+  ep = {k: np.asarray(v, np.float64) for k, v in per_episode.items()}
+  n = len(ep["success"])
+  s = float(ep["success"].sum())
+  lo, hi = wilson_interval(s, n)
+  out = {
+      "episodes": n,
+      "success_rate": s / n,
+      "success_ci95": [lo, hi],
+      "contact_rate": float(ep["mean_in_contact"].mean()),
+      "episodes_with_contact": float((ep["mean_in_contact"] > 0).mean()),
+  }
+  for k, cond in EPISODE_METRICS.items():
+    if k not in ep or k == "success":
+      continue
+    sel = ep[cond] > 0 if cond else np.ones(n, bool)
+    out[k[5:] if k.startswith("mean_") else k] = float(ep[k][sel].mean()) if sel.any() else math.nan
+  return out

@@ -1,0 +1,248 @@
+"""The Python side of a training run: chunks, progress, logs, evaluation, checkpoints, export.
+
+Everything numerical happens inside `Trainer.train_chunk` (one jit); this loop only decides when
+to log, evaluate, checkpoint and export. One loop serves one seed and several (a leading seed
+axis, `TrainConfig.seeds`). A run folder holds:
+  config.json        the resolved RunConfig
+  train.csv          one row per chunk (per seed: a `seed` column when there are several)
+  eval.csv           one row per evaluation (success rate with 95% CI, terms, contact rate)
+  events.*           TensorBoard events of the same scalars (when tensorboard is installed)
+  checkpoints/       orbax checkpoints of the full TrainerState (last N), best.json beside them
+  policy_best/, policy_final/        exported policies for eval.py (seed<i>/... for several seeds)
+  final.json         held-out scores of every seed's best and last policy (heldout_episodes > 0)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from typing import Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_capture import policy
+from mjx_capture.config import RunConfig
+from mjx_capture.task.env import CaptureEnv
+from mjx_capture.training import checkpoint
+from mjx_capture.training.evaluation import EVAL_SEED_OFFSET, summarize
+from mjx_capture.training.logging import CsvLog, Progress, TensorBoard, fmt_time
+from mjx_capture.training.trainer import Trainer
+
+# Train fields that may change between a run and its resumption (budget and schedule), and the
+# device count (a checkpoint restores on any number of devices).
+RESUMABLE_CHANGES = {"total_steps", "eval_every", "eval_episodes", "checkpoint_every",
+                     "keep_checkpoints", "time_limit_s", "devices", "heldout_episodes"}
+
+
+class RunError(RuntimeError):
+  """A run cannot start or continue (reported as one line by train.py)."""
+
+
+def config_differences(saved: dict, current: RunConfig) -> list[str]:
+  """Config differences that forbid resuming. The saved config is read through RunConfig, so a
+  field added since it was written counts as its default."""
+  try:
+    saved = RunConfig.from_dict(saved).to_dict()
+  except Exception as e:  # a config.json of an unknown shape: compare as written
+    return [f"config.json cannot be read as a run config ({e})"]
+  now = current.to_dict()
+  diffs = []
+  for section in now:
+    a, b = saved.get(section, {}), now[section]
+    for k in sorted(set(a) | set(b)):
+      if section == "train" and k in RESUMABLE_CHANGES:
+        continue
+      if json.dumps(a.get(k), sort_keys=True) != json.dumps(b.get(k), sort_keys=True):
+        diffs.append(f"{section}.{k}: checkpoint {a.get(k)!r} vs now {b.get(k)!r}")
+  return diffs
+
+
+def seed_dir(logdir: str, seeds: int, i: int) -> str:
+  """Where seed i's policies go: the run folder itself for one seed, seed<i>/ for several."""
+  return logdir if seeds == 1 else os.path.join(logdir, f"seed{i}")
+
+
+def _per_seed(tree, seeds: int) -> list:
+  """Host copies of a (seed-batched when seeds > 1) pytree, one per seed."""
+  host = jax.device_get(tree)
+  if seeds == 1:
+    return [host]
+  return [jax.tree.map(lambda x: x[i], host) for i in range(seeds)]
+
+
+def _rows(metrics: dict, seeds: int) -> list[dict]:
+  host = jax.device_get(metrics)
+  if seeds == 1:
+    return [{k: float(np.asarray(v)) for k, v in host.items()}]
+  return [{k: float(np.asarray(v)[i]) for k, v in host.items()} for i in range(seeds)]
+
+
+def train(cfg: RunConfig, logdir: str, resume: bool = False, progress: bool = True,
+          max_chunks: Optional[int] = None, provenance: Optional[dict] = None) -> list[dict]:
+  """Runs (or resumes) training into `logdir`; returns the final evaluation summary of each
+  seed. `max_chunks` stops early after that many chunks in this call (used to test resumption);
+  `provenance` is added to every exported policy's policy.json (e.g. command, device)."""
+  tc, seeds = cfg.train, cfg.train.seeds
+  ckpt_dir = os.path.join(logdir, "checkpoints")
+  config_path = os.path.join(logdir, "config.json")
+  has_ckpt = checkpoint.latest_step(ckpt_dir) is not None
+  if has_ckpt and not resume:
+    raise RunError(f"{logdir} already holds a run's checkpoints: pass --resume to continue it, "
+                   "or choose another --logdir")
+  if resume and not has_ckpt:
+    raise RunError(f"--resume: no checkpoint in {ckpt_dir}")
+  os.makedirs(logdir, exist_ok=True)
+  if resume and os.path.exists(config_path):
+    with open(config_path) as f:
+      diffs = config_differences(json.load(f), cfg)
+    if diffs:
+      raise RunError("--resume with a different configuration: " + "; ".join(diffs))
+  with open(config_path, "w") as f:
+    json.dump(cfg.to_dict(), f, indent=2, sort_keys=True)
+
+  env = CaptureEnv(cfg.env)
+  trainer = Trainer(cfg, env)
+  prog = Progress(tc.total_steps, progress)
+  prog.note(f"mjx-capture: tactile={cfg.env.tactile} obs={env.observation_size}-D  "
+            f"num_envs={tc.num_envs}{f' x {seeds} seeds' if seeds > 1 else ''}  "
+            f"device={jax.devices()[0].device_kind}{f' x{tc.devices}' if tc.devices > 1 else ''}  "
+            f"utd={trainer.effective_utd:.4g} ({trainer.updates_per_iter} update(s) every "
+            f"{trainer.update_every} iteration(s))  logdir={logdir}")
+  ts = trainer.init()
+  exclude = () if tc.checkpoint_buffer else ("buffer",)
+  best = {"best_success": [-1.0] * seeds, "at_env_steps": [0] * seeds, "at_wall_s": [0.0] * seeds}
+  best_path = os.path.join(ckpt_dir, "best.json")
+  if resume:
+    ts, _ = checkpoint.restore(ckpt_dir, ts)
+    if os.path.exists(best_path):
+      with open(best_path) as f:
+        saved = json.load(f)
+      for k in best:  # one seed's sidecar holds scalars
+        v = saved.get(k, best[k])
+        best[k] = list(v) if isinstance(v, list) else [v]
+    prog.note(f"resumed from checkpoint at {int(np.max(ts.env_steps)):,} env steps")
+  steps_of = lambda ts: int(np.max(jax.device_get(ts.env_steps)))  # every seed steps in lockstep
+  start_steps = steps_of(ts)
+  train_log = CsvLog(os.path.join(logdir, "train.csv"))
+  eval_log = CsvLog(os.path.join(logdir, "eval.csv"))
+  if resume:
+    train_log.truncate_after(start_steps)
+    eval_log.truncate_after(start_steps)
+  tb = TensorBoard(logdir)
+  eval_key = jax.random.PRNGKey(tc.seed + EVAL_SEED_OFFSET)
+  seed_col = (lambda i: {"seed": i}) if seeds > 1 else (lambda i: {})
+  tag = (lambda i, name: f"seed{i}/{name}") if seeds > 1 else (lambda i, name: name)
+
+  def export(name, i, params, stats, steps, summary):
+    policy.export_policy(
+        os.path.join(seed_dir(logdir, seeds, i), name), params, stats, cfg.env,
+        trainer.agent.policy_meta, cfg.agent.obs_norm,
+        extra={"trained_env_steps": steps, "eval": summary, "train_config": cfg.to_dict()["train"],
+               **({"seed_index": i} if seeds > 1 else {}), **(provenance or {})})
+
+  def evaluate(ts, steps):
+    t0 = time.perf_counter()
+    per_ep = trainer.evaluate(trainer.policy_params(ts), ts.obs_stats, eval_key, tc.eval_episodes)
+    summaries = [summarize(ep) for ep in _per_seed(per_ep, seeds)]
+    now = time.perf_counter()
+    params, stats = _per_seed(trainer.policy_params(ts), seeds), _per_seed(ts.obs_stats, seeds)
+    for i, summary in enumerate(summaries):
+      row = {**seed_col(i), "env_steps": steps, "wall_s": now - t_start, "eval_s": now - t0,
+             **{k: v for k, v in summary.items() if not isinstance(v, list)},
+             "success_ci_low": summary["success_ci95"][0], "success_ci_high": summary["success_ci95"][1]}
+      eval_log.write(row)
+      tb.write(tag(i, "eval"), steps, row)
+      if summary["success_rate"] >= best["best_success"][i]:
+        best["best_success"][i] = summary["success_rate"]
+        best["at_env_steps"][i], best["at_wall_s"][i] = steps, now - t_start
+        export("policy_best", i, params[i], stats[i], steps, summary)
+    return summaries
+
+  def save(ts):
+    checkpoint.save(ckpt_dir, steps_of(ts), ts, cfg.to_dict(), keep=tc.keep_checkpoints, exclude=exclude)
+    # The best scores travel in a sidecar so the orbax items stay pure state.
+    with open(best_path, "w") as f:
+      json.dump(best if seeds > 1 else {k: v[0] for k, v in best.items()}, f)
+
+  t_start = time.perf_counter()
+  last_eval_at = start_steps if resume else -1
+  last_ckpt_at = start_steps
+  last_eval = None
+  chunks = 0
+  try:
+    while steps_of(ts) < tc.total_steps:
+      t0 = time.perf_counter()
+      ts, m = trainer.train_chunk(ts)
+      rows = _rows(m, seeds)  # blocks until the chunk is done
+      dt = time.perf_counter() - t0
+      steps = steps_of(ts)
+      sps = seeds * tc.steps_per_chunk / dt
+      for i, r in enumerate(rows):
+        row = {**seed_col(i), "env_steps": steps, "wall_s": time.perf_counter() - t_start,
+               "chunk_s": dt, "steps_per_s": sps, **r}
+        train_log.write(row)
+        tb.write(tag(i, "train"), steps, row)
+      prog.show(steps, sps, rows, last_eval)
+      chunks += 1
+      out_of_time = tc.time_limit_s > 0 and time.perf_counter() - t_start >= tc.time_limit_s
+      done = steps >= tc.total_steps or out_of_time
+      if tc.eval_every and (steps - max(last_eval_at, 0) >= tc.eval_every) and not done:
+        last_eval = [s["success_rate"] for s in evaluate(ts, steps)]
+        last_eval_at = steps
+      if tc.checkpoint_every and steps - last_ckpt_at >= tc.checkpoint_every and not done:
+        save(ts)
+        last_ckpt_at = steps
+      if max_chunks is not None and chunks >= max_chunks and not done:
+        save(ts)
+        prog.note(f"stopped after {chunks} chunk(s) at {steps:,} steps (checkpoint saved)")
+        return []
+      if out_of_time:
+        prog.note(f"time limit of {tc.time_limit_s:.0f} s reached at {steps:,} env steps")
+        break
+  except KeyboardInterrupt:
+    save(ts)
+    prog.note(f"interrupted: checkpoint saved at {steps_of(ts):,} env steps; "
+              f"continue with --resume --logdir={logdir}")
+    raise
+  steps = steps_of(ts)
+  summaries = evaluate(ts, steps)
+  params, stats = _per_seed(trainer.policy_params(ts), seeds), _per_seed(ts.obs_stats, seeds)
+  for i, summary in enumerate(summaries):
+    export("policy_final", i, params[i], stats[i], steps, summary)
+  save(ts)
+  train_wall = time.perf_counter() - t_start
+  if tc.heldout_episodes:
+    prog.note(f"held-out evaluation: {tc.heldout_episodes} episodes per seed, best and last policy")
+    heldout(trainer, cfg, logdir, ts, best, steps, train_wall)
+  for i, s in enumerate(summaries):
+    prog.note(f"done{f' (seed {i})' if seeds > 1 else ''}: {steps:,} env steps in {fmt_time(train_wall)}; "
+              f"final eval success {s['success_rate']:.3f} "
+              f"(95% CI {s['success_ci95'][0]:.3f}-{s['success_ci95'][1]:.3f}, "
+              f"{s['episodes']} episodes); best {best['best_success'][i]:.3f}")
+  return summaries
+
+
+def heldout(trainer: Trainer, cfg: RunConfig, logdir: str, ts, best: dict, steps: int,
+            train_wall: float) -> dict:
+  """Scores every seed's best (as exported) and last policy on `heldout_episodes` episodes of a
+  key that neither training nor the selecting evaluations use; writes final.json."""
+  seeds, n = cfg.train.seeds, cfg.train.heldout_episodes
+  key = jax.random.PRNGKey(cfg.train.seed + 2 * EVAL_SEED_OFFSET)
+  loaded = [policy.load_policy(os.path.join(seed_dir(logdir, seeds, i), "policy_best")) for i in range(seeds)]
+  stack = (lambda xs: xs[0]) if seeds == 1 else (lambda xs: jnp.stack(xs))
+  best_params = jax.tree.map(lambda *xs: stack(list(xs)), *[p.params for p in loaded])
+  best_stats = jax.tree.map(lambda *xs: stack(list(xs)), *[p.obs_stats for p in loaded])
+  ev_best = _per_seed(trainer.evaluate(best_params, best_stats, key, n), seeds)
+  ev_last = _per_seed(trainer.evaluate(trainer.policy_params(ts), ts.obs_stats, key, n), seeds)
+  final = {"train_wall_s": train_wall, "env_steps_per_seed": steps, "final_episodes": n, "seeds": []}
+  for i in range(seeds):
+    final["seeds"].append({**summarize(ev_best[i]), "selected_at_env_steps": int(best["at_env_steps"][i]),
+                           "selected_at_wall_s": float(best["at_wall_s"][i]),
+                           "selection_eval_success": float(best["best_success"][i]),
+                           "last": summarize(ev_last[i])})
+  with open(os.path.join(logdir, "final.json"), "w") as f:
+    json.dump(final, f, indent=2)
+  return final

@@ -1,0 +1,199 @@
+"""The trainer as pure jitted functions: `init(key)` and `train_chunk(state)`, for any agent.
+
+One chunk = `iters_per_chunk` iterations of (act in every env, step them all, insert the
+transitions, run the updates due), fused in a single `lax.scan` under one `jax.jit` with the state
+donated. Python only calls it between chunks to log, evaluate and checkpoint (training/loop.py).
+The learner is an `agents.base.Agent`; the trainer never looks inside its state. With
+`cfg.train.seeds > 1` every function carries a leading seed axis (vmapped, as purejaxrl does);
+with `cfg.train.devices > 1` the one-seed program is sharded over a device mesh (mesh.py).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Optional
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+from jax.sharding import Mesh
+
+from mjx_capture import agents
+from mjx_capture.agents import normalization, replay
+from mjx_capture.config import RunConfig
+from mjx_capture.task.env import EPISODE_METRICS, AutoReset
+from mjx_capture.training import evaluation
+from mjx_capture.training import mesh as mesh_lib
+
+
+@flax.struct.dataclass
+class TrainerState:
+  agent: Any  # the agent's own state (parameters, optimisers, an `updates` counter)
+  env_state: Any  # batched brax State
+  buffer: replay.ReplayState
+  obs_stats: normalization.RunningStats
+  key: jax.Array
+  env_steps: jax.Array  # transitions collected so far
+  iteration: jax.Array
+
+
+def update_schedule(num_envs: int, utd: float) -> tuple[int, int]:
+  """(updates per update-iteration, iterations between updates) that realise `utd` updates per
+  transition with `num_envs` transitions per iteration."""
+  per_iter = num_envs * utd
+  if per_iter >= 1:
+    return int(round(per_iter)), 1
+  return 1, int(round(1 / per_iter))
+
+
+def episode_stats(done: jax.Array, episode: dict) -> dict:
+  """Sums over finished episodes (done mask (n,)) of the env's episode metrics present, and their
+  count; a metric with a condition (EPISODE_METRICS) is summed over the episodes that meet it."""
+  out = {"episodes": jnp.sum(done)}
+  for k, cond in sorted(EPISODE_METRICS.items(), key=lambda kv: kv[1] is not None):
+    if k in episode and (cond is None or cond in episode):
+      weight = done * episode[cond] if cond else done
+      out[k] = jnp.sum(weight * episode[k])
+  return out
+
+
+def finalize_stats(sums: dict) -> dict:
+  """Turns episode_stats sums into means (over the episodes each metric's condition selects)."""
+  n = sums["episodes"]
+  out = {"episodes": n}
+  for k, v in sums.items():
+    if k == "episodes":
+      continue
+    cond = EPISODE_METRICS.get(k)
+    denom = sums.get(cond, n) if cond else n
+    out[k] = jnp.where(denom > 0, v / jnp.maximum(denom, 1), jnp.nan)
+  return out
+
+
+def seed_keys(seed: int, seeds: int) -> jax.Array:
+  """The start key of each seed: PRNGKey(seed) for one seed, fold_in(PRNGKey(seed), i) for several."""
+  base = jax.random.PRNGKey(seed)
+  if seeds == 1:
+    return base
+  return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(seeds))
+
+
+class Trainer:
+  """Builds the pure functions of a run for a brax-style env (see task/env.py CaptureEnv)."""
+
+  def __init__(self, cfg: RunConfig, env, mesh: Optional[Mesh] = None):
+    self.cfg, self.env = cfg, env
+    if mesh is None and cfg.train.devices > 1:
+      mesh = mesh_lib.make_mesh(cfg.train.devices)
+    self.mesh = mesh
+    batch = mesh_lib.batch_sharding(mesh)
+    self.shard_batch = lambda x: mesh_lib.constrain(x, batch)  # batch axis over the devices (or as is)
+    self.auto_env = AutoReset(env)
+    self.agent = agents.make(cfg.agent, env.observation_size, env.action_size)
+    self.updates_per_iter, self.update_every = update_schedule(cfg.train.num_envs, cfg.agent.utd)
+    self.seeds = cfg.train.seeds
+    self.trace_count = 0  # incremented each time the chunk is traced (tests assert it stays 1)
+    self._step_envs = mesh_lib.partitioned(jax.vmap(self.auto_env.step), mesh)
+    self._reset_envs = mesh_lib.partitioned(jax.vmap(self.auto_env.reset), mesh)
+    self.state_shardings = None if mesh is None else mesh_lib.trainer_state_shardings(
+        jax.eval_shape(self.init_state, jax.random.PRNGKey(0)), mesh)
+    init_out, chunk_out = ({}, {}) if mesh is None else (
+        {"out_shardings": self.state_shardings},
+        {"out_shardings": (self.state_shardings, mesh_lib.replicated(mesh))})
+    over_seeds = (lambda f, **kw: jax.vmap(f, **kw)) if self.seeds > 1 else (lambda f, **kw: f)
+    self._init_jit = jax.jit(over_seeds(self.init_state), **init_out)
+    self.train_chunk = jax.jit(over_seeds(self.chunk), donate_argnums=0, **chunk_out)
+    self.evaluate = jax.jit(over_seeds(self.evaluate_one, in_axes=(0, 0, None, None)), static_argnums=3)
+
+  @property
+  def effective_utd(self) -> float:
+    return self.updates_per_iter / (self.update_every * self.cfg.train.num_envs)
+
+  def policy_params(self, ts: TrainerState):
+    return self.agent.policy_params(ts.agent)
+
+  # ------------------------------------------------------------------ init
+  def init(self, key: Optional[jax.Array] = None) -> TrainerState:
+    """The start state; `key` defaults to the config's seed(s) (a (seeds, 2) key array for
+    several seeds)."""
+    ac = self.cfg.agent
+    replay.check_fits(ac.buffer_size * self.seeds, self.env.observation_size, self.env.action_size,
+                      shards=self.cfg.train.devices)
+    if key is None:
+      key = seed_keys(self.cfg.train.seed, self.seeds)
+    return self._init_jit(key)
+
+  def init_state(self, key: jax.Array) -> TrainerState:
+    """One seed's start state as a traceable function (built straight into its shardings)."""
+    k_agent, k_env, k_run = jax.random.split(key, 3)
+    keys = self.shard_batch(jax.random.split(k_env, self.cfg.train.num_envs))
+    return TrainerState(
+        agent=self.agent.init(k_agent),
+        env_state=self._reset_envs(keys),
+        buffer=replay.zeros(self.cfg.agent.buffer_size, self.env.observation_size, self.env.action_size),
+        obs_stats=normalization.init(self.env.observation_size),
+        key=k_run,
+        env_steps=jnp.zeros((), jnp.int32),
+        iteration=jnp.zeros((), jnp.int32),
+    )
+
+  def normalize(self, stats, obs):
+    return normalization.normalize(stats, obs) if self.cfg.agent.obs_norm else obs
+
+  # ------------------------------------------------------------------ one chunk
+  def iteration(self, ts: TrainerState, _):
+    ac, n = self.cfg.agent, self.cfg.train.num_envs
+    key, k_act, k_rand, k_upd = jax.random.split(ts.key, 4)
+    obs = ts.env_state.obs
+    learned = self.agent.explore(self.agent.policy_params(ts.agent), self.normalize(ts.obs_stats, obs), k_act)
+    random = jax.random.uniform(k_rand, learned.shape, minval=-1.0, maxval=1.0)
+    warm = ts.env_steps < ac.learning_starts
+    action = jnp.where(warm, random, learned)
+
+    env_state = self._step_envs(ts.env_state, self.shard_batch(action))
+    info = env_state.info
+    trans = replay.Transition(
+        obs=obs, action=action, reward=env_state.reward, next_obs=info["final_obs"],
+        discount=1.0 - info["terminated"],
+        mask=1.0 - env_state.metrics.get("nan_reset", jnp.zeros(n)))
+    buffer = replay.add(ts.buffer, trans, ac.replay_groups)
+    stats = normalization.update(ts.obs_stats, obs) if ac.obs_norm else ts.obs_stats
+    env_steps = ts.env_steps + n
+
+    def do_updates(agent_state):
+      def one(s, k):
+        batch = self.shard_batch(replay.sample(buffer, k, ac.batch_size, ac.replay_groups))
+        batch = batch.replace(obs=self.normalize(stats, batch.obs),
+                              next_obs=self.normalize(stats, batch.next_obs))
+        return self.agent.update(s, batch, jax.random.fold_in(k, 1))
+      s, m = jax.lax.scan(one, agent_state, jax.random.split(k_upd, self.updates_per_iter))
+      return s, jax.tree.map(jnp.mean, m), jnp.ones(())
+
+    def skip(agent_state):
+      shapes = jax.eval_shape(do_updates, agent_state)[1]
+      return agent_state, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes), jnp.zeros(())
+
+    due = (env_steps >= ac.learning_starts) & (ts.iteration % self.update_every == 0)
+    agent_state, losses, did = jax.lax.cond(due, do_updates, skip, ts.agent)
+
+    ep = episode_stats(env_state.done, info["episode"])
+    new = TrainerState(agent_state, env_state, buffer, stats, key, env_steps, ts.iteration + 1)
+    return new, (ep, losses, did, jnp.mean(env_state.reward))
+
+  def chunk(self, ts: TrainerState):
+    """One seed's chunk as a traceable function (train_chunk is its jit, vmapped over seeds)."""
+    self.trace_count += 1
+    ts, (ep, losses, did, reward) = jax.lax.scan(self.iteration, ts, None, self.cfg.train.iters_per_chunk)
+    n_upd = jnp.maximum(jnp.sum(did), 1)
+    metrics = finalize_stats(jax.tree.map(jnp.sum, ep))
+    metrics.update({k: jnp.sum(v) / n_upd for k, v in losses.items()})
+    metrics["step_reward"] = jnp.mean(reward)
+    metrics["updates"] = ts.agent.updates
+    return ts, metrics
+
+  # ------------------------------------------------------------------ evaluation
+  def evaluate_one(self, policy_params, obs_stats, key, num_episodes: int):
+    """Deterministic policy on `num_episodes` fresh randomised episodes, one full episode each."""
+    act = lambda obs: self.agent.act(policy_params, self.normalize(obs_stats, obs))
+    split = self.mesh is not None and num_episodes % self.mesh.size == 0  # episodes over devices
+    return evaluation.run_episodes(self.env, act, key, num_episodes,
+                                   place=self.shard_batch if split else (lambda x: x))

@@ -1,0 +1,30 @@
+"""Checks shared by the config dataclasses: a bad value fails at once, naming its field."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+
+class ConfigError(ValueError):
+  """A configuration value is out of its valid range."""
+
+
+def check(cond: bool, msg: str) -> None:
+  if not cond:
+    raise ConfigError(msg)
+
+
+def check_range(name: str, lo_hi: tuple[float, float], lo_min: float | None = None) -> None:
+  check(len(lo_hi) == 2, f"{name} must be a (low, high) pair, got {lo_hi!r}")
+  lo, hi = lo_hi
+  check(math.isfinite(lo) and math.isfinite(hi), f"{name} must be finite, got {lo_hi!r}")
+  check(lo <= hi, f"{name} must have low <= high, got {lo_hi!r}")
+  if lo_min is not None:
+    check(lo >= lo_min, f"{name} must be >= {lo_min}, got {lo_hi!r}")
+
+
+def check_nonneg(name: str, value: Any) -> None:
+  values = value if isinstance(value, tuple) else (value,)
+  for v in values:
+    check(math.isfinite(v) and v >= 0, f"{name} must be finite and >= 0, got {value!r}")
