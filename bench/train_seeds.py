@@ -66,7 +66,7 @@ def result_rows(out: str, name: str, num_envs: int) -> list:
     final = json.load(f)
   curves = os.path.join(out, "curves.csv")
   with open(curves if os.path.exists(curves) else os.path.join(out, "train.csv"), newline="") as f:
-    chunks = [r for r in csv.DictReader(f) if r["seed"] == "0"]
+    chunks = [r for r in csv.DictReader(f) if r.get("seed", "0") == "0"]  # one seed: no column
   n_seeds, ep = len(final["seeds"]), final["final_episodes"]
   steps = [int(r["env_steps"]) for r in chunks]
   sps = [n_seeds * (b - a) / float(r["chunk_s"]) for a, b, r in zip([0] + steps, steps, chunks)]
@@ -99,10 +99,10 @@ def first_crossings(out: str, threshold: float) -> list:
   """Per seed, (env steps, wall s) of the first periodic evaluation with success >= threshold."""
   with open(os.path.join(out, "eval.csv"), newline="") as f:
     rows = list(csv.DictReader(f))
-  seeds = sorted({int(r["seed"]) for r in rows})
+  seeds = sorted({int(r.get("seed", 0)) for r in rows})
   found = {}
   for r in rows:
-    s = int(r["seed"])
+    s = int(r.get("seed", 0))
     if s not in found and float(r["success_rate"]) >= threshold:
       found[s] = (int(float(r["env_steps"])), float(r["wall_s"]))
   return [found.get(s) for s in seeds]

@@ -5,7 +5,7 @@ Every number the environment uses lives here, one documented field each. Objects
 message naming the field. Units: metres, seconds, radians, kilograms, newtons.
 
 Defaults follow the paper (../shared/seed/paper.md) and the notes on its reference code; where we
-deviate, the field's comment says why and the `reference` presets reproduce the original.
+deviate, the field's comment says why.
 """
 
 from __future__ import annotations
@@ -103,7 +103,11 @@ class RewardConfig:
     check(len(self.capture_quat) == 4, "capture_quat must have 4 values (w, x, y, z)")
     norm = math.sqrt(sum(q * q for q in self.capture_quat))
     check(abs(norm - 1) < 1e-6, f"capture_quat must be a unit quaternion, got norm {norm}")
-    check(math.isfinite(self.contact_penetration), "contact_penetration must be finite")
+    # MJX reports no separation distance for box-box pairs (a separated palm reads 1.0), so a
+    # positive "near contact" threshold would count close fingers but never the palm.
+    check(math.isfinite(self.contact_penetration) and self.contact_penetration <= 0,
+          f"contact_penetration must be finite and <= 0 (MJX gives no separation distance for "
+          f"box-box pairs), got {self.contact_penetration}")
     check(len(self.term_scales) == len(reward_terms.TERMS),
           f"term_scales must have {len(reward_terms.TERMS)} values ({', '.join(reward_terms.NAMES)}), "
           f"got {self.term_scales!r}")
@@ -244,7 +248,7 @@ class TrainConfig:
   that neither training nor the periodic (selecting) evaluations use, into final.json; 0 = off."""
   devices: int = 1
   """Devices the run is data-parallel over (envs and replay split across them, one set of
-  parameters, gradients averaged by XLA's collectives; see mjx_capture/parallel.py). train.py
+  parameters, gradients averaged by XLA's collectives; see mjx_capture/training/mesh.py). train.py
   uses every visible device unless --devices says otherwise."""
 
   def __post_init__(self):
@@ -316,7 +320,6 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # One H100, wall-clock to a high success rate (bench/RESULTS.md, "Learning on the GPU"): the
     # `cpu` preset's recipe, which learned fastest per update on the CPU, at the paper's batch and
     # 8x the envs; UTD 1/16 keeps updates, not physics, the bottleneck (16 updates per env step).
-    # Measured (session 3, H100, 3 seeds vmapped): 0.91-0.94 held-out success within 2-5 minutes.
     "gpu": {"sac": {"batch_size": 1024, "obs_norm": True, "critic_layer_norm": True,
                     "utd": 1 / 16, "learning_starts": 10_000},
             "train": {"num_envs": 256, "total_steps": 50_000_000, "iters_per_chunk": 50,

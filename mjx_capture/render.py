@@ -1,16 +1,22 @@
 """Off-screen rendering of recorded episodes with C MuJoCo's renderer, and video files.
 
 `render_frames` replays one episode of `evaluation.run_episodes(record=True)` in the C model (the
-MJX state is all there: gripper mocap pose and target qpos); `write_video` writes MP4 or GIF.
+MJX state is all there: gripper mocap pose and target qpos); `write_video` writes the frames as an
+MP4 (H.264, imageio's ffmpeg writer) or an animated GIF (imageio's Pillow writer, looping), chosen
+by the file's extension. Importing this module loads neither JAX nor MuJoCo.
 """
 
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mjx_capture.task.env import CaptureEnv
+if TYPE_CHECKING:
+  from mjx_capture.task.env import CaptureEnv
+
+VIDEO_FORMATS = (".mp4", ".gif")
 
 
 def renderer(model, height: int = 360, width: int = 480):
@@ -57,12 +63,36 @@ def render_frames(env: CaptureEnv, traj: dict, episode: int = 0, every: int = 4,
   return frames
 
 
+def video_format(path: str) -> str:
+  """The format `write_video` uses for `path`: '.mp4' or '.gif' (by extension, any case); any
+  other extension is refused with a ValueError naming the supported ones. Cheap: call it before
+  rendering to fail early."""
+  ext = os.path.splitext(path)[1].lower()
+  if ext not in VIDEO_FORMATS:
+    raise ValueError(f"cannot write video {path!r}: unsupported extension {ext or '(none)'!r}; "
+                     f"supported: {', '.join(VIDEO_FORMATS)}")
+  return ext
+
+
 def write_video(frames: list[np.ndarray], path: str, fps: int = 30) -> None:
+  """Writes `frames` (H x W x 3 uint8 arrays, all one size) to `path`: an MP4 (H.264) for .mp4, an
+  animated GIF that loops forever, each frame shown 1/fps s (GIF keeps whole hundredths), for .gif."""
+  ext = video_format(path)
+  if len(frames) == 0:
+    raise ValueError(f"cannot write video {path!r}: no frames")
   try:
     import imageio.v2 as imageio
   except ImportError:
-    raise RuntimeError("writing video needs imageio and imageio-ffmpeg: "
+    raise RuntimeError("writing video needs imageio (and imageio-ffmpeg for .mp4): "
                        "pip install 'mjx-capture[video]'") from None
+  if ext == ".gif":
+    imageio.mimsave(path, [np.asarray(f, np.uint8) for f in frames], format="GIF", duration=1000 / fps, loop=0)
+    return
+  try:
+    import imageio_ffmpeg  # noqa: F401  (imageio's ffmpeg writer needs it)
+  except ImportError:
+    raise RuntimeError("writing .mp4 needs imageio-ffmpeg: pip install 'mjx-capture[video]' "
+                       "(or write a .gif, which needs only imageio)") from None
   with imageio.get_writer(path, fps=fps, codec="libx264", quality=7, macro_block_size=8) as w:
     for f in frames:
       w.append_data(f)

@@ -1,11 +1,13 @@
 import dataclasses
 import json
 import math
+import re
 
 import pytest
 
-from mjx_capture.config import ConfigError, EnvConfig, RandomizationConfig, RewardConfig
-from mjx_capture.task import observation
+from mjx_capture import cli
+from mjx_capture.config import PRESETS, ConfigError, EnvConfig, RandomizationConfig, RewardConfig, preset
+from mjx_capture.task import observation, reward_terms
 
 
 def test_defaults_are_valid_and_roundtrip_json():
@@ -27,9 +29,14 @@ def test_defaults_are_valid_and_roundtrip_json():
     (lambda: EnvConfig(condim=4), "condim"),
     (lambda: EnvConfig(episode_length=100), "success_steps"),
     (lambda: RewardConfig(capture_quat=(1.0, 1.0, 0.0, 0.0)), "unit quaternion"),
+    (lambda: RewardConfig(contact_penetration=0.002), "contact_penetration must be finite and <= 0"),
+    (lambda: RewardConfig(term_scales=(1.0, 1.0)), "term_scales must have 4 values"),
+    (lambda: RewardConfig(success_threshold=3.5), "success_threshold must be in [-1, 3]"),
+    # The bound follows the scales: distance and alignment at 2 make a total of 5 reachable.
+    (lambda: RewardConfig(term_scales=(2.0, 2.0, 1.0, 1.0), success_threshold=5.5), "in [-1, 5]"),
 ])
 def test_invalid_config_fails_at_construction(make, words):
-  with pytest.raises(ConfigError, match=words.replace("(", r"\(").replace(")", r"\)")):
+  with pytest.raises(ConfigError, match=re.escape(words)):
     make()
 
 
@@ -60,3 +67,45 @@ def test_observation_layout_sizes_and_contiguity():
   idx = {e.name: (e.start, e.stop) for e in observation.layout("paper", True)}
   assert idx["target_pos"] == (12, 15) and idx["closest_vec"] == (36, 39) and idx["touch"] == (39, 40)
   assert math.isclose(EnvConfig().control_dt, 1 / 240)
+
+
+def test_reward_registry_bounds_and_the_success_threshold():
+  assert reward_terms.NAMES == ("distance", "alignment", "surrounding", "contact")
+  assert reward_terms.bounds((1.0, 1.0, 1.0, 1.0)) == (-1.0, 3.0)  # the paper's range
+  assert reward_terms.bounds((0.5, 1.0, 2.0, 3.0)) == (-3.0, 3.5)
+  assert reward_terms.bounds((-1.0, 1.0, 1.0, 1.0)) == (-2.0, 2.0)  # a negative scale flips a term
+  RewardConfig(term_scales=(2.0, 2.0, 1.0, 1.0), success_threshold=4.5)
+
+
+def test_every_config_field_is_a_documented_flag():
+  """The command line is generated from the dataclasses: each field has a flag of its name whose
+  help is the field's docstring, and a set flag lands in the field it names."""
+  from absl import flags
+
+  fv = flags.FlagValues()
+  cli.define_config_flags(fv)
+  for _, cls in cli.CONFIG_SECTIONS:
+    docs = cli.field_docs(cls)
+    for f in dataclasses.fields(cls):
+      if dataclasses.is_dataclass(f.default):
+        continue
+      assert docs.get(f.name), f"{cls.__name__}.{f.name} has no docstring"
+      assert f.name in fv and docs[f.name][:40] in fv[f.name].help, f.name
+  assert "cpu: 32" in fv["num_envs"].help and "gpu: 256" in fv["num_envs"].help  # the presets' values
+  fv(["prog", "--tactile=true", "--action_noise=0.2", "--term_scales=1,1,1,2", "--gamma=0.995",
+      "--critic_hidden=64,64", "--seeds=2", "--obs_mode=rot6d"])
+  over = cli.config_overrides(fv)
+  cfg = preset("cpu", **over)
+  assert cfg.env.tactile and cfg.env.obs_mode == "rot6d" and cfg.env.randomization.action_noise == 0.2
+  assert cfg.env.reward.term_scales == (1.0, 1.0, 1.0, 2.0) and cfg.sac.gamma == 0.995
+  assert cfg.sac.critic_hidden == (64, 64) and cfg.train.seeds == 2
+  assert cfg.sac.batch_size == PRESETS["cpu"]["sac"]["batch_size"]  # unset flags keep the preset's
+
+
+def test_preset_overrides_nest_and_name_unknown_fields():
+  cfg = preset("gpu", env={"randomization": {"target_lin_vel_max": 0.1}}, train={"seeds": 3})
+  assert cfg.env.randomization.target_lin_vel_max == 0.1 and cfg.env.randomization.action_noise == 0.1
+  with pytest.raises(ConfigError, match="gammma"):
+    preset("gpu", sac={"gammma": 0.9})
+  with pytest.raises(ConfigError, match="seeds .* runs on one device"):
+    preset("gpu", train={"seeds": 2, "devices": 2, "num_envs": 256})

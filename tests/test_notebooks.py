@@ -6,6 +6,8 @@ import os
 import nbformat
 import pytest
 
+pytestmark = pytest.mark.slow  # each notebook runs in a Jupyter kernel process
+
 NB_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "notebooks")
 NOTEBOOKS = sorted(glob.glob(os.path.join(NB_DIR, "*.ipynb")))
 

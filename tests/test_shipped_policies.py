@@ -41,3 +41,13 @@ def test_shipped_no_tactile_policy_succeeds_at_documented_rate():
   assert not policy.meta["tactile"] and policy.meta["obs_size"] == 39
   assert s["episodes"] == EPISODES
   assert s["success_rate"] >= documented - MARGIN, (s["success_rate"], documented)
+
+
+def test_a_policy_of_another_observation_layout_is_refused():
+  """Same size, parts in another order: the policy would read wrong inputs, so it is refused."""
+  policy = policy_lib.load_policy(os.path.join(ROOT, "policies", "tactile"))
+  layout = [list(x) for x in policy.meta["obs_layout"]]
+  layout[0][0], layout[1][0] = layout[1][0], layout[0][0]
+  policy.meta["obs_layout"] = layout
+  with pytest.raises(ValueError, match="another observation layout"):
+    evaluation.evaluate_policy(policy, policy.env_cfg, 2, 0)

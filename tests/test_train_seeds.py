@@ -20,5 +20,5 @@ def test_result_rows_reproduce_the_committed_rows(agent):
                  if r["benchmark"].startswith(name + "_")}
   assert len(rows) == len(committed) == 3 * 6 + 3
   for bench, n, metric, value in rows:
-    # append_rows keeps 6 significant digits; session 3's rows were written out in full.
+    # append_rows keeps 6 significant digits; the first GPU study's rows were written out in full.
     assert n == 256 and float(committed[(bench, metric)]) == pytest.approx(value, rel=1e-5), (bench, metric)

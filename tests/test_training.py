@@ -51,6 +51,7 @@ def _params(policy_dir):
   return jax.tree.leaves(policy_lib.load_policy(policy_dir).params)
 
 
+@pytest.mark.slow
 def test_short_run_writes_logs_checkpoint_and_policies(full_run):
   d, summary = full_run
   for f in ("config.json", "train.csv", "eval.csv", "policy_best/policy.json",
@@ -70,6 +71,7 @@ def test_short_run_writes_logs_checkpoint_and_policies(full_run):
   assert os.path.getsize(os.path.join(d, "policy_final", "actor.msgpack")) < 100_000
 
 
+@pytest.mark.slow
 def test_eval_cli_loads_the_exported_policy(full_run):
   d, _ = full_run
   r = run_cli("eval.py", f"--policy={d}/policy_final", "--episodes=8", "--seed=3", "--json")
@@ -91,6 +93,7 @@ def test_eval_cli_loads_the_exported_policy(full_run):
   assert r.returncode == 2 and "not an exported policy" in r.stderr
 
 
+@pytest.mark.slow
 def test_resume_matches_uninterrupted_run(full_run, tmp_path):
   d_full, _ = full_run
   d = str(tmp_path / "resumed")
@@ -103,6 +106,7 @@ def test_resume_matches_uninterrupted_run(full_run, tmp_path):
     assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100, 200, 300]
 
 
+@pytest.mark.slow
 def test_killed_process_resumes(full_run, tmp_path):
   """SIGKILL a real train.py process after its first checkpoint, then resume to the same end."""
   d_full, _ = full_run
@@ -131,6 +135,7 @@ def test_killed_process_resumes(full_run, tmp_path):
       np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_refusals_are_one_line_messages(full_run, tmp_path):
   d, _ = full_run
   r = run_cli("train.py", *TINY_FLAGS, f"--logdir={d}")
@@ -159,6 +164,7 @@ def test_refusals_are_one_line_messages(full_run, tmp_path):
   assert r.returncode == 2 and "different configuration" in r.stderr and "tactile" in r.stderr
 
 
+@pytest.mark.slow
 def test_corrupt_checkpoint_and_policy_are_refused(full_run, tmp_path):
   import shutil
   d_src, _ = full_run
@@ -206,6 +212,7 @@ def test_train_chunk_traces_once_on_capture_env():
   assert tr.trace_count == 1
 
 
+@pytest.mark.slow
 def test_eval_cli_renders_video(full_run, tmp_path):
   d, _ = full_run
   out = str(tmp_path / "episode.mp4")

@@ -4,7 +4,7 @@ The buffer may be split into `groups` equal rings (SACConfig.replay_groups): gro
 contiguous block [g * capacity / groups, (g + 1) * capacity / groups) of every array and takes
 the transitions of the g-th equal slice of the envs; a sample draws batch / groups from each.
 Contiguous blocks are what a leading-axis sharding over devices hands to each device, so in a
-sharded run (mjx_capture/parallel.py) every insert and gather stays on its device. `ptr` and
+sharded run (mjx_capture/training/mesh.py) every insert and gather stays on its device. `ptr` and
 `size` count per group; with one group this is a plain ring buffer.
 """
 

@@ -75,6 +75,8 @@ def main() -> int:
     raise ValueError("--policy is required (a folder written by train.py, e.g. runs/<run>/policy_best)")
   if FLAGS.episodes < 1:
     raise ValueError(f"--episodes must be >= 1, got {FLAGS.episodes}")
+  if FLAGS.video:
+    render.video_format(FLAGS.video)  # a bad extension is refused before any episode runs
   path = policy_lib.best_policy_dir(FLAGS.policy)
   policy = policy_lib.load_policy(path)
   if FLAGS.tactile is not None and (FLAGS.tactile == "true") != policy.meta["tactile"]:

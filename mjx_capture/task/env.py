@@ -84,7 +84,9 @@ class CaptureEnv(Env):
   # ------------------------------------------------------------------ helpers
   def model_for_mass(self, mass: jax.Array):
     """The MJX model with this episode's target mass: mass, inertia and the mass-dependent
-    constants mj_setConst would give (inverse weights scale as 1/mass for a fixed shape)."""
+    constants mj_setConst would give (inverse weights scale as 1/mass for a fixed shape).
+    body_subtreemass and dof_M0 keep the compiled mass: MJX 3.17 reads them only for subtree
+    velocity sensors, which this scene does not have (tests/test_references.py checks the rest)."""
     m, sc, ids = self._model, self.scene, self.scene.ids
     b, dof = ids.target_body, slice(ids.target_qvel, ids.target_qvel + 6)
     scale = sc.target_mass0 / mass

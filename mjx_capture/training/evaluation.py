@@ -13,6 +13,7 @@ from typing import Callable, Optional
 import jax
 import numpy as np
 
+from mjx_capture.task import observation
 from mjx_capture.task.env import EPISODE_METRICS, CaptureEnv, episode_summary
 
 PER_EPISODE_KEYS = tuple(EPISODE_METRICS)
@@ -53,6 +54,11 @@ def evaluate_policy(policy, env_cfg, episodes: int, seed: int, record: bool = Fa
   if env.observation_size != policy.meta["obs_size"]:
     raise ValueError(f"policy expects {policy.meta['obs_size']}-D observations, env gives "
                      f"{env.observation_size}-D")
+  layout = [[e.name, e.start, e.stop] for e in observation.layout(env.cfg.obs_mode, env.cfg.tactile)]
+  saved = policy.meta.get("obs_layout")
+  if saved is not None and [list(x) for x in saved] != layout:
+    raise ValueError("the policy was trained on another observation layout than this env's "
+                     f"(policy: {[x[0] for x in saved]}; env: {[x[0] for x in layout]})")
   run = jax.jit(lambda k: run_episodes(env, policy.act, k, episodes, record))
   return jax.device_get(run(jax.random.PRNGKey(seed))), env
 

@@ -2,7 +2,7 @@
 
 What is split over the devices: the environments (every leaf of the batched env state along its
 leading axis) and the replay buffer (along its capacity axis, whole replay groups per device; see
-mjx_capture/replay.py). Everything else (network parameters, optimiser and temperature state,
+mjx_capture/agents/replay.py). Everything else (network parameters, optimiser and temperature state,
 observation statistics, counters, keys) is replicated. The trainer's chunk stays one global
 program under `jax.jit`; XLA partitions it from these shardings, so the minibatch rows of each
 group are gathered, pushed through the networks and differentiated on the device that holds the

@@ -1,0 +1,80 @@
+"""Several seeds in one program (TrainConfig.seeds): the seed axis is a vmap of the one-seed
+trainer, and the run loop treats a multi-seed run like any run (logs, exports, checkpoints,
+resume, held-out evaluation)."""
+
+import csv
+import json
+import os
+
+import jax
+import numpy as np
+import pytest
+
+from mjx_capture import policy as policy_lib
+from mjx_capture.config import preset
+from mjx_capture.task.env import CaptureEnv
+from mjx_capture.training import loop
+from mjx_capture.training.trainer import Trainer
+
+
+def tiny(seeds, **train):
+  return preset("cpu", env={"tactile": True},
+                sac={"learning_starts": 100, "batch_size": 32, "buffer_size": 1000,
+                     "actor_hidden": (32, 32), "critic_hidden": (32, 32)},
+                train={"num_envs": 4, "iters_per_chunk": 25, "total_steps": 300, "seeds": seeds,
+                       "eval_episodes": 4, "eval_every": 200, "checkpoint_every": 100, **train})
+
+
+def test_seed_axis_equals_separate_runs():
+  """Seed i of a 2-seed program learns what a one-seed trainer started from fold_in(key, i) does."""
+  cfg2 = tiny(2)
+  env = CaptureEnv(cfg2.env)
+  tr2 = Trainer(cfg2, env)
+  ts2 = tr2.init()
+  for _ in range(3):
+    ts2, m2 = tr2.train_chunk(ts2)
+  assert ts2.env_steps.shape == (2,) and m2["critic_loss"].shape == (2,)
+  tr1 = Trainer(tiny(1), env)
+  for i in range(2):
+    ts1 = tr1.init(jax.random.fold_in(jax.random.PRNGKey(0), i))
+    for _ in range(3):
+      ts1, _ = tr1.train_chunk(ts1)
+    for a, b in zip(jax.tree.leaves(tr1.policy_params(ts1)), jax.tree.leaves(tr2.policy_params(ts2))):
+      np.testing.assert_allclose(np.asarray(a), np.asarray(b)[i], rtol=2e-4, atol=2e-5)
+  a, b = tr2.policy_params(ts2), jax.tree.map(lambda x: x[::-1], tr2.policy_params(ts2))
+  assert not all(np.allclose(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))  # seeds differ
+
+
+@pytest.mark.slow
+def test_multi_seed_run_logs_exports_resumes_and_scores_held_out(tmp_path):
+  full = str(tmp_path / "full")
+  summaries = loop.train(tiny(2, heldout_episodes=6), full, progress=False)
+  assert len(summaries) == 2 and all(s["episodes"] == 4 for s in summaries)
+  with open(os.path.join(full, "train.csv")) as f:
+    rows = list(csv.DictReader(f))
+  assert [(r["seed"], int(r["env_steps"])) for r in rows] == [(s, n) for n in (100, 200, 300) for s in "01"]
+  with open(os.path.join(full, "eval.csv")) as f:
+    assert sorted({r["seed"] for r in csv.DictReader(f)}) == ["0", "1"]
+  for i in range(2):
+    meta = policy_lib.load_policy(os.path.join(full, f"seed{i}", "policy_final")).meta
+    assert meta["seed_index"] == i and meta["trained_env_steps"] == 300
+  with open(os.path.join(full, "final.json")) as f:
+    final = json.load(f)
+  assert final["final_episodes"] == 6 and len(final["seeds"]) == 2
+  assert all(s["episodes"] == 6 and s["last"]["episodes"] == 6 for s in final["seeds"])
+  # The run folder stands for its best seed's best policy.
+  best = max(range(2), key=lambda i: (final["seeds"][i]["selection_eval_success"], -i))
+  assert policy_lib.best_policy_dir(full) == os.path.join(full, f"seed{best}", "policy_best")
+
+  stopped = str(tmp_path / "stopped")
+  loop.train(tiny(2, heldout_episodes=6), stopped, progress=False, max_chunks=1)
+  loop.train(tiny(2, heldout_episodes=6), stopped, resume=True, progress=False)
+  for i in range(2):
+    a = policy_lib.load_policy(os.path.join(full, f"seed{i}", "policy_final")).params
+    b = policy_lib.load_policy(os.path.join(stopped, f"seed{i}", "policy_final")).params
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+      np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
+  with open(os.path.join(stopped, "train.csv")) as f:
+    assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100, 100, 200, 200, 300, 300]
+  with pytest.raises(loop.RunError, match="different configuration"):
+    loop.train(tiny(3), stopped, resume=True, progress=False)
