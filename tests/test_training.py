@@ -124,6 +124,7 @@ def test_killed_process_resumes(full_run, tmp_path):
   p.wait()
   log.close()
   shown = (tmp_path / "stdout.txt").read_text()
+  assert "Failed to import" not in shown  # MJX's optional-backend notice is held back
   assert "steps/s" in shown and "ETA" in shown and "train success" in shown  # the progress line
   step = checkpoint.latest_step(os.path.join(d, "checkpoints"))
   assert step is not None and step < 100000
