@@ -48,6 +48,15 @@ def export_policy(directory: str, policy_params: Any, obs_stats: Any, env_cfg: E
       **(extra or {}),
   }
   directory = os.path.abspath(directory)
+  try:
+    _write_atomically(directory, blob, meta)
+  except OSError as e:
+    raise CheckpointError(f"writing the policy {directory} failed ({type(e).__name__}: {e}); "
+                          "the policy there before (if any) is unchanged") from None
+
+
+def _write_atomically(directory: str, blob: bytes, meta: dict) -> None:
+  """Both files go to a temporary folder beside `directory`, which then replaces it by renames."""
   parent = os.path.dirname(directory)
   os.makedirs(parent, exist_ok=True)
   tmp = tempfile.mkdtemp(prefix=f".{os.path.basename(directory)}.", dir=parent)

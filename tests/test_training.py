@@ -224,8 +224,8 @@ def test_eval_cli_renders_video(full_run, tmp_path):
   assert os.path.getsize(out) > 10_000
 
 
-def test_replay_refuses_a_buffer_that_cannot_fit():
-  from mjx_capture.agents import replay
+def test_a_run_that_cannot_fit_is_refused_before_allocation():
+  from mjx_capture.training import memory
 
   class Device:
     device_kind = "Fake GPU"
@@ -233,6 +233,15 @@ def test_replay_refuses_a_buffer_that_cannot_fit():
     def memory_stats(self):
       return {"bytes_limit": 2**30, "bytes_in_use": 0}
 
-  with pytest.raises(MemoryError, match="lower --buffer_size"):
-    replay.init(10_000_000, 40, 6, device=Device())
-  assert replay.capacity(replay.init(1000, 40, 6, device=Device())) == 1000
+  big = preset("cpu", sac={"buffer_size": 10_000_000})
+  tr = Trainer(big, CaptureEnv(big.env))
+  with pytest.raises(MemoryError, match=r"needs about .* GiB .* but 1.00 GiB of Fake GPU memory is free; "
+                                        r"lower --buffer_size"):
+    memory.check(tr, device=Device())
+  # The estimate is the trainer state's own size (eval_shape), not a formula: the buffer part
+  # is exactly its arrays.
+  est = memory.estimate(tr)
+  obs, act = tr.env.observation_size, tr.env.action_size
+  assert est["buffer"] == 10_000_000 * 4 * (2 * obs + act + 3) + 8
+  small = tiny_config()
+  assert memory.check(Trainer(small, CaptureEnv(small.env)), device=Device()) == ""

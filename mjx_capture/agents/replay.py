@@ -10,15 +10,9 @@ sharded run (mjx_capture/training/mesh.py) every insert and gather stays on its 
 
 from __future__ import annotations
 
-from typing import Any
-
 import flax.struct
 import jax
 import jax.numpy as jnp
-
-# The buffer may take at most this share of a device's free memory: the env batch, the networks,
-# their optimiser state and XLA's scratch space need the rest.
-MAX_MEMORY_FRACTION = 0.8
 
 
 @flax.struct.dataclass
@@ -36,30 +30,6 @@ class ReplayState:
   data: Transition  # leaves shaped (capacity, ...): `groups` contiguous blocks
   ptr: jax.Array  # next write position within each group
   size: jax.Array  # filled entries per group (<= capacity / groups)
-
-
-def bytes_needed(capacity: int, obs_size: int, action_size: int) -> int:
-  return capacity * 4 * (2 * obs_size + action_size + 3)
-
-
-def check_fits(capacity: int, obs_size: int, action_size: int, device: Any = None,
-               shards: int = 1) -> None:
-  """Refuses clearly (MemoryError) if 1/shards of the buffer cannot fit in the device's memory."""
-  need = bytes_needed(capacity, obs_size, action_size) // shards
-  dev = device or jax.devices()[0]
-  stats = dev.memory_stats() if hasattr(dev, "memory_stats") else None
-  if stats and "bytes_limit" in stats:
-    free = stats["bytes_limit"] - stats.get("bytes_in_use", 0)
-    if need > MAX_MEMORY_FRACTION * free:
-      raise MemoryError(
-          f"replay buffer of {capacity:,} transitions needs {need / 2**30:.2f} GiB but "
-          f"{dev.device_kind} has {free / 2**30:.2f} GiB free; lower --buffer_size")
-
-
-def init(capacity: int, obs_size: int, action_size: int, device: Any = None) -> ReplayState:
-  """Allocates the buffer; refuses clearly if it cannot fit in the device's memory."""
-  check_fits(capacity, obs_size, action_size, device)
-  return zeros(capacity, obs_size, action_size)
 
 
 def zeros(capacity: int, obs_size: int, action_size: int) -> ReplayState:

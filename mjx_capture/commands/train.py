@@ -85,6 +85,7 @@ def build_config(logdir: str):
 def main() -> int:
   from mjx_capture.policy import CheckpointError
   from mjx_capture.training import loop
+  from mjx_capture.training.run_lock import FolderInUse
 
   if FLAGS.distributed:
     import jax
@@ -94,7 +95,7 @@ def main() -> int:
   cfg = build_config(logdir)
   try:
     loop.train(cfg, logdir, resume=FLAGS.resume, progress=FLAGS.progress)
-  except (loop.RunError, CheckpointError, MemoryError) as e:
+  except (loop.RunError, CheckpointError, MemoryError, FolderInUse) as e:
     raise Refused(str(e)) from None
   return 0
 

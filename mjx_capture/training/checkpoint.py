@@ -24,7 +24,12 @@ class CheckpointError(RuntimeError):
 def _manager(directory: str, keep: int):
   import orbax.checkpoint as ocp  # imported lazily: heavy, and only needed to save/restore
 
-  opts = ocp.CheckpointManagerOptions(max_to_keep=keep, create=True)
+  # Synchronous: a failed write (disk full, permission denied) raises here, in the caller, instead
+  # of printing an asynchronous traceback from orbax's writer thread. Orbax writes each
+  # checkpoint into a temporary folder and renames it when complete, and removes leftovers of an
+  # interrupted write when a manager opens the folder again: the previous checkpoint stays whole.
+  opts = ocp.CheckpointManagerOptions(max_to_keep=keep, create=True, enable_async_checkpointing=False,
+                                      cleanup_tmp_directories=True)
   return ocp.CheckpointManager(os.path.abspath(directory), options=opts)
 
 
@@ -44,11 +49,28 @@ def save(directory: str, step: int, state: Any, config: dict, keep: int = 3,
   # Zero-size arrays (e.g. MJX's empty actuator fields) carry no data: rebuilt from the template.
   items = {f"l{i:05d}": x for i, x in enumerate(leaves) if np.size(x) > 0}
   meta = {"manifest": _manifest(leaves), "config": config, "exclude": list(exclude), "step": step}
-  mngr = _manager(directory, keep)
-  mngr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(items),
-                                          meta=ocp.args.JsonSave(meta)))
-  mngr.wait_until_finished()
-  mngr.close()
+  try:
+    mngr = _manager(directory, keep)
+    try:
+      mngr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(items),
+                                              meta=ocp.args.JsonSave(meta)))
+      mngr.wait_until_finished()
+    finally:
+      mngr.close()
+  except Exception as e:  # orbax and tensorstore raise many types (OSError, ValueError, XlaRuntimeError)
+    previous = [s for s in _steps(directory) if s != step]
+    kept = f"the last complete checkpoint ({max(previous)}) is intact" if previous else "no earlier checkpoint exists"
+    reason = " ".join(str(e).split())[:300]
+    raise CheckpointError(f"writing checkpoint {step} to {directory} failed ({type(e).__name__}: {reason}); "
+                          f"{kept}: fix the cause (e.g. free disk space) and continue with --resume") from None
+
+
+def _steps(directory: str) -> list[int]:
+  """The complete checkpoints in a folder (orbax names each by its step; temporary folders of an
+  unfinished write carry a suffix and are not counted)."""
+  if not os.path.isdir(directory):
+    return []
+  return sorted(int(n) for n in os.listdir(directory) if n.isdigit())
 
 
 def _split(state, exclude):

@@ -18,7 +18,7 @@ from mjx_capture.task.env import EPISODE_METRICS, CaptureEnv, episode_summary
 
 PER_EPISODE_KEYS = tuple(EPISODE_METRICS)
 # Per-step quantities a recorded trajectory keeps (besides the poses needed to render it).
-RECORDED_KEYS = ("total",) + rewards.TERMS + ("touch", "streak", "success")
+RECORDED_KEYS = ("total",) + rewards.TERMS + ("distance_m", "angle_rad", "touch", "streak", "success")
 # Evaluation keys never overlap the training key stream; held-out scoring uses twice the offset.
 EVAL_SEED_OFFSET = 1_000_003
 

@@ -20,31 +20,44 @@ class CsvLog:
     self.fields: Optional[list] = None
     if os.path.exists(path):
       with open(path) as f:
-        header = f.readline().strip()
-      self.fields = header.split(",") if header else None
+        header = f.readline()
+      # A header cut short by a killed process is no header.
+      self.fields = header.strip().split(",") if header.endswith("\n") and header.strip() else None
 
   def write(self, row: dict):
     new = self.fields is None
     if new:
       self.fields = list(row)
-    with open(self.path, "a", newline="") as f:
+    with open(self.path, "w" if new else "a", newline="") as f:
       w = csv.DictWriter(f, fieldnames=self.fields, extrasaction="ignore")
       if new:
         w.writeheader()
       w.writerow(row)
 
   def truncate_after(self, env_steps: int):
-    """On resume: drop rows logged after the checkpoint (they will be produced again)."""
-    if not os.path.exists(self.path):
+    """On resume: drop rows logged after the checkpoint (they will be produced again), and a last
+    row that a killed process left half-written."""
+    if not os.path.exists(self.path) or self.fields is None:
       return
-    with open(self.path) as f:
-      rows = list(csv.DictReader(f))
-    keep = [r for r in rows if float(r["env_steps"]) <= env_steps]
-    if len(keep) != len(rows) and self.fields:
-      with open(self.path, "w", newline="") as f:
+    with open(self.path, newline="") as f:
+      text = f.read()
+    complete = text if text.endswith("\n") else text[:text.rfind("\n") + 1]
+    rows = list(csv.DictReader(complete.splitlines()))
+    keep = [r for r in rows if None not in r and None not in r.values() and _steps(r) <= env_steps]
+    if len(keep) != len(rows) or complete != text:
+      tmp = self.path + ".tmp"
+      with open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=self.fields)
         w.writeheader()
         w.writerows(keep)
+      os.replace(tmp, self.path)
+
+
+def _steps(row: dict) -> float:
+  try:
+    return float(row["env_steps"])
+  except (KeyError, TypeError, ValueError):
+    return math.inf
 
 
 class TensorBoard:

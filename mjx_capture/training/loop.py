@@ -29,6 +29,7 @@ from mjx_capture.task.env import CaptureEnv
 from mjx_capture.training import checkpoint
 from mjx_capture.training.evaluation import EVAL_SEED_OFFSET, summarize
 from mjx_capture.training.logging import CsvLog, Progress, TensorBoard, fmt_time
+from mjx_capture.training.run_lock import RunLock
 from mjx_capture.training.trainer import Trainer
 
 # Train fields that may change between a run and its resumption (budget and schedule), and the
@@ -85,6 +86,16 @@ def train(cfg: RunConfig, logdir: str, resume: bool = False, progress: bool = Tr
   """Runs (or resumes) training into `logdir`; returns the final evaluation summary of each
   seed. `max_chunks` stops early after that many chunks in this call (used to test resumption);
   `provenance` is added to every exported policy's policy.json (e.g. command, device)."""
+  os.makedirs(logdir, exist_ok=True)
+  with RunLock(logdir):
+    try:
+      return _train(cfg, logdir, resume, progress, max_chunks, provenance)
+    except OSError as e:  # logs or sidecars on a full, read-only or vanished disk
+      raise RunError(f"writing to {logdir} failed ({type(e).__name__}: {e}); the last complete checkpoint "
+                     "is intact: fix the cause and continue with --resume") from None
+
+
+def _train(cfg, logdir, resume, progress, max_chunks, provenance):
   tc, seeds = cfg.train, cfg.train.seeds
   ckpt_dir = os.path.join(logdir, "checkpoints")
   config_path = os.path.join(logdir, "config.json")
@@ -112,6 +123,8 @@ def train(cfg: RunConfig, logdir: str, resume: bool = False, progress: bool = Tr
             f"utd={trainer.effective_utd:.4g} ({trainer.updates_per_iter} update(s) every "
             f"{trainer.update_every} iteration(s))  logdir={logdir}")
   ts = trainer.init()
+  if trainer.memory_warning:
+    prog.note(trainer.memory_warning)
   exclude = () if tc.checkpoint_buffer else ("buffer",)
   best = {"best_success": [-1.0] * seeds, "at_env_steps": [0] * seeds, "at_wall_s": [0.0] * seeds}
   best_path = os.path.join(ckpt_dir, "best.json")
@@ -128,9 +141,10 @@ def train(cfg: RunConfig, logdir: str, resume: bool = False, progress: bool = Tr
   start_steps = steps_of(ts)
   train_log = CsvLog(os.path.join(logdir, "train.csv"))
   eval_log = CsvLog(os.path.join(logdir, "eval.csv"))
-  if resume:
-    train_log.truncate_after(start_steps)
-    eval_log.truncate_after(start_steps)
+  # Rows logged after the checkpoint are produced again; a fresh start (a folder whose run
+  # never reached its first checkpoint) starts its logs anew.
+  train_log.truncate_after(start_steps)
+  eval_log.truncate_after(start_steps)
   tb = TensorBoard(logdir)
   eval_key = jax.random.PRNGKey(tc.seed + EVAL_SEED_OFFSET)
   seed_col = (lambda i: {"seed": i}) if seeds > 1 else (lambda i: {})
@@ -164,8 +178,10 @@ def train(cfg: RunConfig, logdir: str, resume: bool = False, progress: bool = Tr
   def save(ts):
     checkpoint.save(ckpt_dir, steps_of(ts), ts, cfg.to_dict(), keep=tc.keep_checkpoints, exclude=exclude)
     # The best scores travel in a sidecar so the orbax items stay pure state.
-    with open(best_path, "w") as f:
+    tmp = best_path + ".tmp"
+    with open(tmp, "w") as f:
       json.dump(best if seeds > 1 else {k: v[0] for k, v in best.items()}, f)
+    os.replace(tmp, best_path)
 
   t_start = time.perf_counter()
   last_eval_at = start_steps if resume else -1

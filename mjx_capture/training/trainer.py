@@ -21,7 +21,7 @@ from mjx_capture import agents
 from mjx_capture.agents import normalization, replay
 from mjx_capture.config import RunConfig
 from mjx_capture.task.env import EPISODE_METRICS, AutoReset
-from mjx_capture.training import evaluation
+from mjx_capture.training import evaluation, memory
 from mjx_capture.training import mesh as mesh_lib
 
 
@@ -115,9 +115,8 @@ class Trainer:
   def init(self, key: Optional[jax.Array] = None) -> TrainerState:
     """The start state; `key` defaults to the config's seed(s) (a (seeds, 2) key array for
     several seeds)."""
-    ac = self.cfg.agent
-    replay.check_fits(ac.buffer_size * self.seeds, self.env.observation_size, self.env.action_size,
-                      shards=self.cfg.train.devices)
+    # Before anything is allocated: refuse (MemoryError) a run that cannot fit the device.
+    self.memory_warning = memory.check(self)
     if key is None:
       key = seed_keys(self.cfg.train.seed, self.seeds)
     return self._init_jit(key)

@@ -1,0 +1,139 @@
+"""Nothing lost, whatever happens to a run: one owner per run folder, runs that cannot fit are
+refused before allocating, failed checkpoint and export writes leave the last good state
+loadable, and logs cut by a kill are repaired on resume."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from mjx_capture import policy as policy_lib
+from mjx_capture.config import preset
+from mjx_capture.training import checkpoint, loop
+from mjx_capture.training.logging import CsvLog
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TINY = ["--preset=cpu", "--num_envs=4", "--iters_per_chunk=25", "--learning_starts=100", "--batch_size=32",
+        "--buffer_size=1000", "--hidden=32,32", "--eval_episodes=4", "--eval_every=200", "--checkpoint_every=100",
+        "--progress=false"]
+
+
+def tiny(**train):
+  return preset("cpu", sac={"learning_starts": 100, "batch_size": 32, "buffer_size": 1000,
+                            "actor_hidden": (32, 32), "critic_hidden": (32, 32)},
+                train={"num_envs": 4, "iters_per_chunk": 25, "total_steps": 300, "eval_episodes": 4,
+                       "eval_every": 200, "checkpoint_every": 100, **train})
+
+
+def train_cli(*args, **kw):
+  return subprocess.run([sys.executable, os.path.join(ROOT, "train.py"), *args], capture_output=True, text=True,
+                        timeout=600, cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT), **kw)
+
+
+def test_a_run_that_cannot_fit_is_refused_with_the_numbers(tmp_path):
+  t0 = time.time()
+  r = train_cli("--preset=cpu", "--num_envs=40000000", "--buffer_size=40000000", f"--logdir={tmp_path / 'huge'}", "--progress=false")
+  assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+  assert "needs about" in r.stderr and "GiB" in r.stderr and "lower --num_envs" in r.stderr
+  assert not os.path.exists(tmp_path / "huge" / "checkpoints")
+  assert time.time() - t0 < 120  # refused from shapes alone: nothing was allocated or compiled
+
+
+@pytest.mark.slow
+def test_second_process_is_refused_and_a_killed_owner_frees_the_folder(tmp_path):
+  d = str(tmp_path / "run")
+  first = subprocess.Popen([sys.executable, os.path.join(ROOT, "train.py"), *TINY, "--total_steps=1000000",
+                            f"--logdir={d}"], cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT),
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+  try:
+    deadline = time.time() + 300
+    while time.time() < deadline and checkpoint.latest_step(os.path.join(d, "checkpoints")) is None:
+      time.sleep(0.5)
+    assert checkpoint.latest_step(os.path.join(d, "checkpoints")) is not None, "no checkpoint in time"
+    for extra in ((), ("--resume",)):
+      r = train_cli(*TINY, "--total_steps=1000000", f"--logdir={d}", *extra)
+      assert r.returncode == 2 and f"in use by another run (process {first.pid})" in r.stderr, r.stderr
+      assert len(r.stderr.strip().splitlines()) == 1
+    # Evaluating the run's exported policy while it trains only reads: allowed.
+    deadline = time.time() + 300
+    while time.time() < deadline and not os.path.exists(os.path.join(d, "policy_best", "policy.json")):
+      time.sleep(0.5)
+    policy_lib.load_policy(os.path.join(d, "policy_best"))
+  finally:
+    first.send_signal(signal.SIGKILL)
+    first.wait()
+  step = checkpoint.latest_step(os.path.join(d, "checkpoints"))
+  r = train_cli(*TINY, f"--total_steps={step + 100}", f"--logdir={d}", "--resume")
+  assert r.returncode == 0, r.stderr
+  with open(os.path.join(d, "train.csv")) as f:
+    steps = [int(row["env_steps"]) for row in csv.DictReader(f)]
+  assert steps == sorted(set(steps)) and steps[-1] == step + 100
+
+
+def test_a_failed_checkpoint_write_keeps_the_last_one(tmp_path, monkeypatch):
+  import orbax.checkpoint as ocp
+
+  d = str(tmp_path / "run")
+  loop.train(tiny(), d, progress=False, max_chunks=1)
+  assert checkpoint.latest_step(os.path.join(d, "checkpoints")) == 100
+
+  def full_disk(self, *a, **k):
+    raise OSError(28, "No space left on device")
+  monkeypatch.setattr(ocp.CheckpointManager, "save", full_disk)
+  with pytest.raises(checkpoint.CheckpointError) as e:
+    loop.train(tiny(), d, resume=True, progress=False)
+  msg = str(e.value)
+  assert "\n" not in msg and "No space left on device" in msg and "checkpoint (100) is intact" in msg
+  monkeypatch.undo()
+  assert checkpoint.latest_step(os.path.join(d, "checkpoints")) == 100
+  [summary] = loop.train(tiny(), d, resume=True, progress=False)
+  assert summary["episodes"] == 4 and checkpoint.latest_step(os.path.join(d, "checkpoints")) == 300
+  with open(os.path.join(d, "train.csv")) as f:
+    assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100, 200, 300]
+
+
+def test_a_failed_export_keeps_the_previous_policy(tmp_path, monkeypatch):
+  d = str(tmp_path / "run")
+  loop.train(tiny(), d, progress=False)
+  before = policy_lib.load_policy(os.path.join(d, "policy_final"))
+
+  def read_only(*a, **k):
+    raise PermissionError(13, "Permission denied")
+  monkeypatch.setattr(policy_lib, "_write_atomically", read_only)
+  with pytest.raises(policy_lib.CheckpointError, match="the policy there before .* is unchanged"):
+    policy_lib.export_policy(os.path.join(d, "policy_final"), before.params, before.obs_stats, before.env_cfg,
+                             {"agent": "sac", "action_size": 6, "actor_hidden": [32, 32]}, True)
+  after = policy_lib.load_policy(os.path.join(d, "policy_final"))
+  for a, b in zip(np.asarray(before.obs_stats.mean), np.asarray(after.obs_stats.mean)):
+    assert a == b
+  # No half-written folder is left beside it.
+  assert sorted(os.listdir(d)) == sorted(n for n in os.listdir(d) if not n.startswith(".policy"))
+
+
+def test_a_row_cut_by_a_kill_is_dropped_on_resume(tmp_path):
+  path = str(tmp_path / "train.csv")
+  log = CsvLog(path)
+  for s in (100, 200, 300):
+    log.write({"env_steps": s, "loss": 0.5})
+  with open(path, "a") as f:
+    f.write("400,0.")  # the process died mid-row
+  again = CsvLog(path)
+  again.truncate_after(300)
+  again.write({"env_steps": 400, "loss": 0.25})
+  with open(path) as f:
+    text = f.read()
+  assert text.count("env_steps") == 1
+  assert [int(r["env_steps"]) for r in csv.DictReader(text.splitlines())] == [100, 200, 300, 400]
+  # A header cut short is no header: the log starts anew.
+  with open(path, "w") as f:
+    f.write("env_st")
+  cut = CsvLog(path)
+  cut.truncate_after(0)
+  cut.write({"env_steps": 100, "loss": 1.0})
+  with open(path) as f:
+    assert f.read().splitlines() == ["env_steps,loss", "100,1.0"]
