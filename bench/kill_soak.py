@@ -35,7 +35,7 @@ CHUNK = 100  # env steps per chunk: 4 envs x 25 iterations
 def _define_flags():
   flags.DEFINE_integer("kills", 20, "SIGKILLs before the final resume.")
   flags.DEFINE_integer("seed", 0, "Seed of the kill moments.")
-  flags.DEFINE_integer("total_steps", 4000, "Env steps of the run.")
+  flags.DEFINE_integer("total_steps", 20000, "Env steps of the run (enough for every kill to land before its end).")
   flags.DEFINE_integer("checkpoint_every", 300, "Env steps between checkpoints.")
   flags.DEFINE_string("logdir", "", "Run folder ('' = a fresh temporary folder).")
   flags.DEFINE_string("out", common.RESULTS, "CSV to append the figures to ('' = none).")

@@ -2,6 +2,7 @@
 
   python eval.py --policy runs/cpu_tactile_s0/policy_best --episodes 1000 --seed 0 [--json] [--video out.mp4]
   python eval.py --policy runs/cpu_tactile_s0          # a run folder: its best policy
+  python eval.py --policy policies/tactile --episodes 2000 --seed 0 --failures   # why episodes fail
 
 Also installed as `mjx-capture-eval`.
 
@@ -32,6 +33,9 @@ def define_flags() -> None:
   flags.DEFINE_integer("episodes", 1000, "Randomised episodes, all run in parallel.")
   flags.DEFINE_integer("seed", 0, "Seed of the episodes' randomisation.")
   flags.DEFINE_bool("json", False, "Print one JSON object instead of the table.")
+  flags.DEFINE_bool("failures", False, "Record the episodes and give every failed one its cause (never reached, "
+                    "pushed away, streak broken by contact, ...; mjx_capture/task/failures.py); print the table "
+                    "(with --json: under 'failures').")
   flags.DEFINE_string("video", None, "Render episodes off-screen to this .mp4 (or .gif).")
   flags.DEFINE_integer("video_episodes", 1, "How many episodes the video shows (one after another).")
   flags.DEFINE_enum("camera", "track", ["track", "side", "behind"],
@@ -68,7 +72,7 @@ def main() -> int:
   cli.quiet_mjx_import()
   from mjx_capture import policy as policy_lib
   from mjx_capture import render
-  from mjx_capture.task import reward_terms
+  from mjx_capture.task import failures, reward_terms
   from mjx_capture.training import evaluation
 
   if not FLAGS.policy:
@@ -85,17 +89,22 @@ def main() -> int:
     raise ValueError(f"{FLAGS.policy} is a {have} policy ({policy.meta['obs_size']}-D observations); "
                      f"--tactile={FLAGS.tactile} asks for a {want} one")
   env_cfg = eval_env_config(policy.env_cfg)
-  per_ep, env = evaluation.evaluate_policy(policy, env_cfg, FLAGS.episodes, FLAGS.seed,
-                                         record=bool(FLAGS.video))
+  record = bool(FLAGS.video) or FLAGS.failures
+  per_ep, env = evaluation.evaluate_policy(policy, env_cfg, FLAGS.episodes, FLAGS.seed, record=record)
   traj = None
-  if FLAGS.video:
+  if record:
     per_ep, traj = per_ep
   s = evaluation.summarize(per_ep)
   s.update(policy=path, tactile=policy.meta["tactile"], seed=FLAGS.seed,
            target_speed_scale=FLAGS.target_speed_scale, obs_noise_scale=FLAGS.obs_noise_scale,
            target_spin_deg=math.degrees(env_cfg.randomization.target_ang_vel_max),
            target_mass_range=list(env_cfg.randomization.target_mass_range))
-  if traj is not None:
+  if FLAGS.failures:
+    import jax
+
+    # evaluate_policy plays the episodes of PRNGKey(seed): the same key gives their start states.
+    _, s["failures"] = failures.analyze(env, traj, jax.random.PRNGKey(FLAGS.seed), FLAGS.episodes)
+  if FLAGS.video:
     frames = []
     for e in range(min(FLAGS.video_episodes, FLAGS.episodes)):
       frames += render.render_frames(env, traj, episode=e, camera=FLAGS.camera)
@@ -114,8 +123,11 @@ def main() -> int:
     print(f"longest streak    {s['longest_streak']:.1f} steps (mean)")
     terms = reward_terms.NAMES + ("total",)
     print("reward terms      " + "  ".join(f"{k} {s[k]:+.3f}" for k in terms))
-    if traj is not None:
+    if FLAGS.video:
       print(f"video             {FLAGS.video}")
+    if FLAGS.failures:
+      print("\nwhy episodes fail (mjx_capture/task/failures.py)\n")
+      print(failures.format_table(s["failures"]))
   return 0
 
 

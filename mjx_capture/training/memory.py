@@ -19,6 +19,9 @@ import numpy as np
 # host memory of a CPU training chunk grows by about 66 KB per env against an env state of 11 KB
 # (512 vs 4096 envs, jax 0.11.2; bench/RESULTS.md, "Memory"), i.e. six copies of the batch.
 ENV_STEP_COPIES = 6
+# On the CPU the arrays share host memory with XLA's compiler and runtime: a 512-env chunk peaks
+# at 1.54 GiB RSS beyond its arrays, 0.31 GiB of it already in use when the check runs.
+CPU_RUNTIME_BYTES = int(1.2 * 2**30)
 WARN_WITHIN = 0.10  # warn when the estimate is within 10% of what is available
 
 
@@ -60,6 +63,8 @@ def check(trainer, device=None) -> str:
   cannot fit; returns a warning line when it is within WARN_WITHIN of the limit, else ''."""
   est = estimate(trainer)
   free, what = available_bytes(device)
+  if what == "available host memory":
+    est["need"] += CPU_RUNTIME_BYTES
   gib = lambda b: f"{b / 2**30:.2f} GiB"  # noqa: E731
   parts = {"the env batch": (est["env_batch"], "--num_envs"), "the replay buffer": (est["buffer"], "--buffer_size"),
            "the evaluation batch": (est["eval_batch"], "--eval_episodes")}
