@@ -121,11 +121,20 @@ def main(_):
     text = f.read()
   steps = [int(float(r["env_steps"])) for r in csv.DictReader(text.splitlines())]
   gaps = [b - a for a, b in zip(steps, steps[1:])]
+  from mjx_capture import policy as policy_lib
+
+  try:
+    policy_lib.load_policy(os.path.join(logdir, "policy_best"))
+    best_loads = True
+  except Exception as e:  # any failure to load is what this check reports
+    best_loads, _ = False, failures.append(f"policy_best: {e}")
   checks = {
+      "the best policy loads": best_loads,
       "ends at its full step count": steps[-1] == FLAGS.total_steps,
       "one header": text.count("env_steps") == 1,
       "strictly increasing steps": all(g > 0 for g in gaps),
-      "no gap larger than a checkpoint interval": max(gaps, default=0) <= FLAGS.checkpoint_every,
+      f"all {FLAGS.kills} kills landed before the run's end": len(lost) == FLAGS.kills,
+      "no gap larger than a checkpoint interval (rows one chunk apart)": set(gaps) == {CHUNK},
       "no kill lost more than a checkpoint interval and a chunk":
           max(lost, default=0) <= FLAGS.checkpoint_every + CHUNK,
       "every round exited as expected": not failures,

@@ -42,7 +42,7 @@ def load_run(folder: str) -> dict:
   with open(os.path.join(folder, "config.json")) as f:
     cfg = json.load(f)
   if "run" not in cfg:  # a run folder's config.json is the RunConfig itself
-    cfg = {"run": cfg, "seeds": cfg["train"]["seeds"]}
+    cfg = {"run": cfg, "seeds": cfg["train"].get("seeds", 1)}
   rows = _rows(folder)
   if not rows:
     raise SystemExit(f"{folder} has no training rows")

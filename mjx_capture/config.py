@@ -280,7 +280,7 @@ class RunConfig:
   env: EnvConfig = EnvConfig()
   """The task."""
   sac: SACConfig = SACConfig()
-  """The learner (named `sac` in config.json since the first release; read it as `agent`)."""
+  """The learner; `agent` reads it (config.json files name the section `sac`)."""
   train: TrainConfig = TrainConfig()
   """The run."""
 

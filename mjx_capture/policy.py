@@ -55,11 +55,33 @@ def export_policy(directory: str, policy_params: Any, obs_stats: Any, env_cfg: E
                           "the policy there before (if any) is unchanged") from None
 
 
+def _previous(directory: str) -> Optional[str]:
+  """A complete policy set aside by an export that was killed between its two renames."""
+  parent, name = os.path.split(os.path.abspath(directory))
+  if not os.path.isdir(parent):
+    return None
+  for cand in sorted(os.listdir(parent), reverse=True):
+    path = os.path.join(parent, cand)
+    if cand.startswith(f".{name}.old.") and all(os.path.isfile(os.path.join(path, f)) for f in POLICY_FILES):
+      return path
+  return None
+
+
 def _write_atomically(directory: str, blob: bytes, meta: dict) -> None:
-  """Both files go to a temporary folder beside `directory`, which then replaces it by renames."""
-  parent = os.path.dirname(directory)
+  """Both files go to a temporary folder beside `directory`, which then takes its place: the old
+  folder is renamed aside, the new one renamed in, the old one removed. A reader (load_policy)
+  that finds no folder between the two renames, or after a kill there, takes the one set aside."""
+  parent, name = os.path.split(directory)
   os.makedirs(parent, exist_ok=True)
-  tmp = tempfile.mkdtemp(prefix=f".{os.path.basename(directory)}.", dir=parent)
+  if not os.path.exists(directory) and (aside := _previous(directory)):
+    os.replace(aside, directory)  # a kill between the renames of an earlier export
+  for stale in os.listdir(parent):  # temporary folders of exports that were killed
+    if stale.startswith(f".{name}."):
+      shutil.rmtree(os.path.join(parent, stale), ignore_errors=True)
+  tmp = tempfile.mkdtemp(prefix=f".{name}.new.", dir=parent)
+  umask = os.umask(0)
+  os.umask(umask)
+  os.chmod(tmp, 0o777 & ~umask)  # mkdtemp's 0700 would hide the policy from other users
   try:
     with open(os.path.join(tmp, "actor.msgpack"), "wb") as f:
       f.write(blob)
@@ -67,10 +89,15 @@ def _write_atomically(directory: str, blob: bytes, meta: dict) -> None:
       json.dump(meta, f, indent=2, sort_keys=True)
     old = None
     if os.path.exists(directory):
-      old = tempfile.mkdtemp(prefix=f".{os.path.basename(directory)}.old.", dir=parent)
+      old = tempfile.mkdtemp(prefix=f".{name}.old.", dir=parent)
       os.rmdir(old)
       os.replace(directory, old)
-    os.replace(tmp, directory)
+    try:
+      os.replace(tmp, directory)
+    except OSError:
+      if old:
+        os.replace(old, directory)  # put the previous policy back
+      raise
     if old:
       shutil.rmtree(old, ignore_errors=True)
   finally:
@@ -96,6 +123,8 @@ class LoadedPolicy:
 
 
 def load_policy(directory: str) -> LoadedPolicy:
+  if not os.path.exists(directory) and (aside := _previous(directory)):
+    directory = aside  # an export is swapping this folder (or was killed doing so)
   meta_path = os.path.join(directory, "policy.json")
   blob_path = os.path.join(directory, "actor.msgpack")
   for p in (meta_path, blob_path):

@@ -102,6 +102,7 @@ def test_each_rule_on_a_hand_built_episode():
   assert list(r["longest_streak"][:3]) == [10, 0, 0]
   assert r["breaks_by_contact"][touched] == 1 and r["breaks_by_enclosure"][names.index("surrounding_lost")] == 1
   assert r["hold_rel_speed"][0] == pytest.approx(0.0, abs=1e-9) and math.isnan(r["hold_rel_speed"][1])
+  assert r["hold_distance_m"][0] == NEAR and r["hold_angle_rad"][0] == ALIGNED
 
 
 def test_pushes_before_any_capture_and_contact_that_blocks_every_good_step():

@@ -37,7 +37,8 @@ def train_cli(*args, **kw):
 
 def test_a_run_that_cannot_fit_is_refused_with_the_numbers(tmp_path):
   t0 = time.time()
-  r = train_cli("--preset=cpu", "--num_envs=40000000", "--buffer_size=40000000", f"--logdir={tmp_path / 'huge'}", "--progress=false")
+  r = train_cli("--preset=cpu", "--num_envs=40000000", "--buffer_size=40000000", f"--logdir={tmp_path / 'huge'}",
+                "--progress=false")
   assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
   assert "needs about" in r.stderr and "GiB" in r.stderr and "lower --num_envs" in r.stderr
   assert not os.path.exists(tmp_path / "huge" / "checkpoints")
@@ -76,15 +77,19 @@ def test_second_process_is_refused_and_a_killed_owner_frees_the_folder(tmp_path)
 
 
 def test_a_failed_checkpoint_write_keeps_the_last_one(tmp_path, monkeypatch):
-  import orbax.checkpoint as ocp
-
   d = str(tmp_path / "run")
   loop.train(tiny(), d, progress=False, max_chunks=1)
   assert checkpoint.latest_step(os.path.join(d, "checkpoints")) == 100
 
-  def full_disk(self, *a, **k):
-    raise OSError(28, "No space left on device")
-  monkeypatch.setattr(ocp.CheckpointManager, "save", full_disk)
+  # The disk fills up when the written checkpoint is being moved into place: its temporary
+  # folder exists with the arrays in it.
+  rename = os.rename
+
+  def full_disk(src, dst, *a, **k):
+    if "checkpoints" in str(src) and "tmp" in str(src):
+      raise OSError(28, "No space left on device")
+    return rename(src, dst, *a, **k)
+  monkeypatch.setattr(os, "rename", full_disk)
   with pytest.raises(checkpoint.CheckpointError) as e:
     loop.train(tiny(), d, resume=True, progress=False)
   msg = str(e.value)
@@ -102,17 +107,35 @@ def test_a_failed_export_keeps_the_previous_policy(tmp_path, monkeypatch):
   loop.train(tiny(), d, progress=False)
   before = policy_lib.load_policy(os.path.join(d, "policy_final"))
 
-  def read_only(*a, **k):
-    raise PermissionError(13, "Permission denied")
-  monkeypatch.setattr(policy_lib, "_write_atomically", read_only)
+  target = os.path.join(d, "policy_final")
+  replace = os.replace
+
+  def fails_moving_in(src, dst):  # the new folder cannot be renamed into place
+    if os.path.basename(src).startswith(".policy_final.new."):
+      raise PermissionError(13, "Permission denied")
+    return replace(src, dst)
+  monkeypatch.setattr(os, "replace", fails_moving_in)
   with pytest.raises(policy_lib.CheckpointError, match="the policy there before .* is unchanged"):
-    policy_lib.export_policy(os.path.join(d, "policy_final"), before.params, before.obs_stats, before.env_cfg,
+    policy_lib.export_policy(target, before.params, before.obs_stats, before.env_cfg,
                              {"agent": "sac", "action_size": 6, "actor_hidden": [32, 32]}, True)
-  after = policy_lib.load_policy(os.path.join(d, "policy_final"))
-  for a, b in zip(np.asarray(before.obs_stats.mean), np.asarray(after.obs_stats.mean)):
-    assert a == b
-  # No half-written folder is left beside it.
-  assert sorted(os.listdir(d)) == sorted(n for n in os.listdir(d) if not n.startswith(".policy"))
+  monkeypatch.undo()
+  after = policy_lib.load_policy(target)
+  np.testing.assert_array_equal(np.asarray(before.obs_stats.mean), np.asarray(after.obs_stats.mean))
+  assert not [n for n in os.listdir(d) if n.startswith(".policy_final.")]  # nothing half-written left
+  assert oct(os.stat(target).st_mode & 0o777) == oct(0o777 & ~_umask())  # readable like any folder
+  # A kill between the two renames leaves the previous policy aside: it still loads, and the
+  # next export puts things right.
+  os.replace(target, os.path.join(d, ".policy_final.old.killed"))
+  assert policy_lib.load_policy(target).meta == before.meta
+  policy_lib.export_policy(target, before.params, before.obs_stats, before.env_cfg,
+                           {"agent": "sac", "action_size": 6, "actor_hidden": [32, 32]}, True)
+  assert os.path.isdir(target) and not [n for n in os.listdir(d) if n.startswith(".policy_final.")]
+
+
+def _umask():
+  mask = os.umask(0)
+  os.umask(mask)
+  return mask
 
 
 def test_a_row_cut_by_a_kill_is_dropped_on_resume(tmp_path):

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 
 from absl import flags
 
@@ -81,6 +82,9 @@ def main() -> int:
     raise ValueError(f"--episodes must be >= 1, got {FLAGS.episodes}")
   if FLAGS.video:
     render.video_format(FLAGS.video)  # a bad extension is refused before any episode runs
+    folder = os.path.dirname(os.path.abspath(FLAGS.video))
+    if not os.path.isdir(folder):
+      raise ValueError(f"--video={FLAGS.video}: the folder {folder} does not exist")
   path = policy_lib.best_policy_dir(FLAGS.policy)
   policy = policy_lib.load_policy(path)
   if FLAGS.tactile is not None and (FLAGS.tactile == "true") != policy.meta["tactile"]:
@@ -141,7 +145,7 @@ def run(argv=None) -> None:
   cli.xla_workarounds()
   define_flags()
   cli.parse(argv, PROG, __doc__)
-  cli.guarded(main, PROG, (CheckpointError, ValueError, RuntimeError))
+  cli.guarded(main, PROG, (CheckpointError, ValueError, RuntimeError, OSError))
 
 
 if __name__ == "__main__":

@@ -111,4 +111,4 @@ def run(argv=None) -> None:
   define_flags()
   cli.parse(argv, PROG, __doc__)
   cli.quiet_mjx_import()
-  cli.guarded(main, PROG, (Refused, ValueError))
+  cli.guarded(main, PROG, (Refused, ValueError, OSError))

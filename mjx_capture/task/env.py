@@ -36,7 +36,7 @@ METRIC_KEYS = rewards.TERMS + ("total", "distance_m", "angle_rad", "touch", "in_
 # averaged: None = all, a key = only those where that key is 1 (the step of first success means
 # something only in successful episodes). Loggers and evaluation take their keys from here.
 EPISODE_METRICS: dict[str, str | None] = {
-    "success": None, "longest_streak": None, "first_success_step": "success", "mean_total": None,
+    "success": None, "first_success_step": "success", "longest_streak": None, "mean_total": None,
     **{f"mean_{t}": None for t in rewards.TERMS}, "mean_in_contact": None, "mean_touch": None,
 }
 

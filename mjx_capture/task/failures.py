@@ -1,8 +1,8 @@
-"""Why episodes fail: one primary cause per failed episode of a recorded evaluation (issue 15).
+"""Why episodes fail: one primary cause per failed episode of a recorded evaluation.
 
 Input: the per-step trajectory that `training.evaluation.run_episodes(record=True)` returns
-(time-major arrays (T, N): the reward terms, `total`, `distance_m`, `angle_rad`, `success` and
-`qpos`) and the episodes' start states (`start_states`: the same `env.reset` draws as
+(time-major arrays (T, N): the reward terms, `total`, `distance_m`, `angle_rad`, `success`,
+`qpos` and `mocap_pos`) and the episodes' start states (`start_states`: the same `env.reset` draws as
 run_episodes, from the same key). `classify` gives every episode a cause, `summarize` counts the
 causes and relates each to the start state, `format_table` prints that. Everything but
 `start_states` is host-side NumPy, so any recording (any policy, any config) goes through it.
@@ -19,12 +19,13 @@ The rules, applied in this order to each failed episode (the first that matches 
    point, the largest distance at which any key point can be inside the finger hull.
 2. If some streak started early enough to reach `success_steps` before the episode ends (start
    step <= T - success_steps + 1: a *viable* streak), the last such streak is the episode's last
-   chance, and the reason it broke is the cause. At the first bad step after it:
+   chance (any later streak starts too late), and the reason it broke is the cause. At the first
+   bad step after it:
    - contact, and the contact changed the target's velocity by more than `push_dv`:
      `pushed_away`;
    - contact, smaller change: `streak_broken_by_contact`;
-   - no contact, no key point inside the hull: `surrounding_lost` (the issue's "streak broken by
-     drift": the pair drifted apart without touching);
+   - no contact, no key point inside the hull: `surrounding_lost` (a "streak broken by
+     drift": the key points left the hull without a touch);
    - still enclosed and contact-free, but distance + alignment fell below the threshold:
      `alignment_lost`.
 3. No viable streak. A contact that changed the target's velocity by more than `push_dv`
@@ -92,6 +93,9 @@ NEAR_MISS_GAP = 1
 START_KEYS = ("start_distance_m", "start_angle_rad", "target_speed", "target_recede_speed", "target_mass")
 START_UNITS = {"start_distance_m": "m", "start_angle_rad": "rad", "target_speed": "m/s",
                "target_recede_speed": "m/s", "target_mass": "kg"}
+# How an episode held the target, medians over its good steps (classify's output): a hold far from
+# the capture pose sits near the hull's edge, where a small motion loses the enclosure.
+HOLD_KEYS = ("hold_distance_m", "hold_angle_rad", "hold_rel_speed")
 # Fine enough to show a trend, coarse enough that each bin of 2000 episodes holds ~33 failures.
 START_BINS = 3
 
@@ -188,9 +192,10 @@ def classify(traj: dict, start: dict, rules: Rules) -> dict:
   arrays: `cause` ("success" or a CAUSE_NAMES entry), `longest_streak`, `first_good_step` and
   `break_step` (1-based step of the bad step that ended the last viable streak; 0 = none),
   `max_push_dv` (largest velocity change of any contact, m/s), `breaks_by_contact` and
-  `breaks_by_enclosure` (streak ends of each kind), `near_miss`, `min_distance_m`, and the
-  gripper's speed relative to the target, m/s: `hold_rel_speed` (median over the good steps) and
-  `break_rel_speed` (at the break step; NaN where there is none)."""
+  `breaks_by_enclosure` (streak ends of each kind), `near_miss`, `min_distance_m`; the hold's
+  pose, medians over the good steps: `hold_distance_m`, `hold_angle_rad`; and the gripper's speed
+  relative to the target, m/s: `hold_rel_speed` (median over the good steps) and
+  `break_rel_speed` (at the break step). NaN where an episode has no good step or no break."""
   total = np.asarray(traj["total"], np.float64)
   t_len, n = total.shape
   if t_len != rules.episode_length:
@@ -199,6 +204,7 @@ def classify(traj: dict, start: dict, rules: Rules) -> dict:
   contact = np.asarray(traj["contact"]) < -0.5  # the unscaled term: -1 on contact
   enclosed = np.asarray(traj["surrounding"]) > 0.5
   distance_m = np.asarray(traj["distance_m"], np.float64)
+  angle_rad = np.asarray(traj["angle_rad"], np.float64)
   posed = pose_ok(traj["distance"], traj["alignment"], rules)
   near = distance_m < rules.reach_distance_m
   i = rules.target_qpos
@@ -212,7 +218,7 @@ def classify(traj: dict, start: dict, rules: Rules) -> dict:
          "first_good_step": np.zeros(n, np.int64), "break_step": np.zeros(n, np.int64),
          "max_push_dv": np.zeros(n), "breaks_by_contact": np.zeros(n, np.int64),
          "breaks_by_enclosure": np.zeros(n, np.int64), "near_miss": np.zeros(n, bool),
-         "min_distance_m": distance_m.min(axis=0), "hold_rel_speed": np.full(n, np.nan),
+         "min_distance_m": distance_m.min(axis=0), **{k: np.full(n, np.nan) for k in HOLD_KEYS},
          "break_rel_speed": np.full(n, np.nan)}
   for e in range(n):
     g, c = good[:, e], contact[:, e]
@@ -222,7 +228,8 @@ def classify(traj: dict, start: dict, rules: Rules) -> dict:
     out["longest_streak"][e] = longest
     out["first_good_step"][e] = starts[0] + 1 if len(starts) else 0
     if len(starts):
-      out["hold_rel_speed"][e] = np.median(rel_speed[g, e])
+      for k, x in zip(HOLD_KEYS, (distance_m, angle_rad, rel_speed)):
+        out[k][e] = np.median(x[g, e])
     breaks = ends[ends < t_len]
     out["breaks_by_contact"][e] = int(c[breaks].sum())
     out["breaks_by_enclosure"][e] = int((~c[breaks] & ~enclosed[breaks, e]).sum())
@@ -309,7 +316,7 @@ def summarize(result: dict, start: dict, rules: Rules | None = None) -> dict:
            "share_of_failures": float(sel.sum() / nf) if nf and name != SUCCESS else math.nan,
            "rate": float(sel.sum() / n)}
     row.update({k: _median(np.asarray(start[k])[sel]) for k in START_KEYS if k in start})
-    for k in ("longest_streak", "break_step", "max_push_dv", "hold_rel_speed", "break_rel_speed"):
+    for k in ("longest_streak", "break_step", "max_push_dv") + HOLD_KEYS + ("break_rel_speed",):
       x = np.asarray(result[k], np.float64)[sel]
       row[k] = _median(x[np.isfinite(x) & ((x > 0) if k == "break_step" else True)])
     row["near_misses"] = int(result["near_miss"][sel].sum())
@@ -362,12 +369,12 @@ def format_table(summary: dict) -> str:
   start quantity."""
   groups = summary["causes"] + [summary["success"]]
   head = ["cause", "episodes", "of failures", "of all", "longest streak", "break step",
-          f"near misses (gap {summary['near_miss_gap']})", "max push dv (m/s)", "hold rel. speed (m/s)",
-          "break rel. speed (m/s)"]
+          f"near misses (gap {summary['near_miss_gap']})", "max push dv (m/s)", "hold distance (m)",
+          "hold angle (rad)", "hold rel. speed (m/s)", "break rel. speed (m/s)"]
   rows = [[r["cause"], str(r["episodes"]), _fmt(r["share_of_failures"], ".3f"), _fmt(r["rate"], ".4f"),
            _fmt(r["longest_streak"], ".0f"), _fmt(r["break_step"], ".0f"), str(r["near_misses"]),
-           _fmt(r["max_push_dv"], ".3f"), _fmt(r["hold_rel_speed"], ".2f"), _fmt(r["break_rel_speed"], ".2f")]
-          for r in groups]
+           _fmt(r["max_push_dv"], ".3f"), _fmt(r["hold_distance_m"], ".3f"), _fmt(r["hold_angle_rad"], ".3f"),
+           _fmt(r["hold_rel_speed"], ".2f"), _fmt(r["break_rel_speed"], ".2f")] for r in groups]
   lines = _table(head, rows)
   lines.append(f"\n{summary['failed']} of {summary['episodes']} episodes failed; medians over each group's episodes.")
   keys = [k for k in START_KEYS if k in summary["success"]]

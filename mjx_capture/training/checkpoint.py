@@ -58,14 +58,14 @@ def save(directory: str, step: int, state: Any, config: dict, keep: int = 3,
     finally:
       mngr.close()
   except Exception as e:  # orbax and tensorstore raise many types (OSError, ValueError, XlaRuntimeError)
-    previous = [s for s in _steps(directory) if s != step]
+    previous = [s for s in complete_steps(directory) if s != step]
     kept = f"the last complete checkpoint ({max(previous)}) is intact" if previous else "no earlier checkpoint exists"
     reason = " ".join(str(e).split())[:300]
     raise CheckpointError(f"writing checkpoint {step} to {directory} failed ({type(e).__name__}: {reason}); "
                           f"{kept}: fix the cause (e.g. free disk space) and continue with --resume") from None
 
 
-def _steps(directory: str) -> list[int]:
+def complete_steps(directory: str) -> list[int]:
   """The complete checkpoints in a folder (orbax names each by its step; temporary folders of an
   unfinished write carry a suffix and are not counted)."""
   if not os.path.isdir(directory):
@@ -88,12 +88,10 @@ def _as_array(x):
 
 
 def latest_step(directory: str) -> Optional[int]:
-  if not os.path.isdir(directory):
-    return None
-  mngr = _manager(directory, 1000)
-  step = mngr.latest_step()
-  mngr.close()
-  return step
+  """The newest complete checkpoint, read from the folder's names: opening an orbax manager here
+  would remove the temporary folder of a write that the run's owner has in progress."""
+  steps = complete_steps(directory)
+  return steps[-1] if steps else None
 
 
 def restore(directory: str, template: Any, step: Optional[int] = None) -> tuple[Any, dict]:

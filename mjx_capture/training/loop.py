@@ -86,13 +86,14 @@ def train(cfg: RunConfig, logdir: str, resume: bool = False, progress: bool = Tr
   """Runs (or resumes) training into `logdir`; returns the final evaluation summary of each
   seed. `max_chunks` stops early after that many chunks in this call (used to test resumption);
   `provenance` is added to every exported policy's policy.json (e.g. command, device)."""
-  os.makedirs(logdir, exist_ok=True)
-  with RunLock(logdir):
-    try:
+  try:
+    os.makedirs(logdir, exist_ok=True)
+    with RunLock(logdir, jax.process_index()):
       return _train(cfg, logdir, resume, progress, max_chunks, provenance)
-    except OSError as e:  # logs or sidecars on a full, read-only or vanished disk
-      raise RunError(f"writing to {logdir} failed ({type(e).__name__}: {e}); the last complete checkpoint "
-                     "is intact: fix the cause and continue with --resume") from None
+  except OSError as e:  # a log or sidecar on a full or read-only disk, a missing file, a bad path
+    steps = checkpoint.complete_steps(os.path.join(logdir, "checkpoints"))
+    kept = f"; the last complete checkpoint ({steps[-1]}) is intact: continue with --resume" if steps else ""
+    raise RunError(f"{type(e).__name__}: {e}{kept}") from None
 
 
 def _train(cfg, logdir, resume, progress, max_chunks, provenance):
@@ -114,6 +115,7 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance):
   with open(config_path, "w") as f:
     json.dump(cfg.to_dict(), f, indent=2, sort_keys=True)
 
+  t_start = time.perf_counter()  # compile included, as a user waits for it
   env = CaptureEnv(cfg.env)
   trainer = Trainer(cfg, env)
   prog = Progress(tc.total_steps, progress)
@@ -126,7 +128,8 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance):
   if trainer.memory_warning:
     prog.note(trainer.memory_warning)
   exclude = () if tc.checkpoint_buffer else ("buffer",)
-  best = {"best_success": [-1.0] * seeds, "at_env_steps": [0] * seeds, "at_wall_s": [0.0] * seeds}
+  best = {"best_success": [-1.0] * seeds, "at_env_steps": [0] * seeds, "at_wall_s": [0.0] * seeds,
+          "wall_s": 0.0}  # wall_s: the run's wall-clock at its last checkpoint, carried over resumes
   best_path = os.path.join(ckpt_dir, "best.json")
   if resume:
     ts, _ = checkpoint.restore(ckpt_dir, ts)
@@ -135,14 +138,20 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance):
         saved = json.load(f)
       for k in best:  # one seed's sidecar holds scalars
         v = saved.get(k, best[k])
-        best[k] = list(v) if isinstance(v, list) else [v]
+        best[k] = float(v) if k == "wall_s" else list(v) if isinstance(v, list) else [v]
+    t_start -= best["wall_s"]
     prog.note(f"resumed from checkpoint at {int(np.max(ts.env_steps)):,} env steps")
   steps_of = lambda ts: int(np.max(jax.device_get(ts.env_steps)))  # every seed steps in lockstep
   start_steps = steps_of(ts)
+  if resume and start_steps >= tc.total_steps:
+    raise RunError(f"{logdir} finished at {start_steps:,} env steps: raise --total_steps to train it further")
+  if not resume:  # a folder whose earlier run never reached a checkpoint: its logs start anew
+    for name in ("train.csv", "eval.csv", "final.json"):
+      if os.path.exists(os.path.join(logdir, name)):
+        os.remove(os.path.join(logdir, name))
   train_log = CsvLog(os.path.join(logdir, "train.csv"))
   eval_log = CsvLog(os.path.join(logdir, "eval.csv"))
-  # Rows logged after the checkpoint are produced again; a fresh start (a folder whose run
-  # never reached its first checkpoint) starts its logs anew.
+  # Rows logged after the checkpoint are produced again.
   train_log.truncate_after(start_steps)
   eval_log.truncate_after(start_steps)
   tb = TensorBoard(logdir)
@@ -176,14 +185,14 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance):
     return summaries
 
   def save(ts):
+    best["wall_s"] = time.perf_counter() - t_start
     checkpoint.save(ckpt_dir, steps_of(ts), ts, cfg.to_dict(), keep=tc.keep_checkpoints, exclude=exclude)
     # The best scores travel in a sidecar so the orbax items stay pure state.
     tmp = best_path + ".tmp"
     with open(tmp, "w") as f:
-      json.dump(best if seeds > 1 else {k: v[0] for k, v in best.items()}, f)
+      json.dump(best if seeds > 1 else {k: v if k == "wall_s" else v[0] for k, v in best.items()}, f)
     os.replace(tmp, best_path)
 
-  t_start = time.perf_counter()
   last_eval_at = start_steps if resume else -1
   last_ckpt_at = start_steps
   last_eval = None
@@ -224,12 +233,12 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance):
               f"continue with --resume --logdir={logdir}")
     raise
   steps = steps_of(ts)
+  train_wall = time.perf_counter() - t_start  # training, compile included; not the final scoring
   summaries = evaluate(ts, steps)
   params, stats = _per_seed(trainer.policy_params(ts), seeds), _per_seed(ts.obs_stats, seeds)
   for i, summary in enumerate(summaries):
     export("policy_final", i, params[i], stats[i], steps, summary)
   save(ts)
-  train_wall = time.perf_counter() - t_start
   if tc.heldout_episodes:
     prog.note(f"held-out evaluation: {tc.heldout_episodes} episodes per seed, best and last policy")
     heldout(trainer, cfg, logdir, ts, best, steps, train_wall)

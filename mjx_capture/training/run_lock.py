@@ -19,8 +19,9 @@ class FolderInUse(RuntimeError):
 
 
 class RunLock:
-  def __init__(self, logdir: str):
-    self.path = os.path.join(logdir, LOCK_FILE)
+  def __init__(self, logdir: str, process: int = 0):
+    # One lock per process of a multi-host run: each host's process writes the folder it shares.
+    self.path = os.path.join(logdir, LOCK_FILE if process == 0 else f"{LOCK_FILE}.{process}")
     self._fd = None
 
   def acquire(self) -> "RunLock":
