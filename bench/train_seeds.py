@@ -108,6 +108,20 @@ def first_crossings(out: str, threshold: float) -> list:
   return [found.get(s) for s in seeds]
 
 
+def add_crossings(out: str, threshold: float) -> dict:
+  """Adds the threshold and each seed's first periodic evaluation at or above it to final.json."""
+  final_path = os.path.join(out, "final.json")
+  with open(final_path) as f:
+    final = json.load(f)
+  final["threshold"] = threshold
+  for s, cross in zip(final["seeds"], first_crossings(out, threshold)):
+    s["threshold_env_steps"] = None if cross is None else cross[0]
+    s["threshold_wall_s"] = None if cross is None else cross[1]
+  with open(final_path, "w") as f:
+    json.dump(final, f, indent=2)
+  return final
+
+
 def main(_):
   from mjx_capture.config import preset
   from mjx_capture.training import loop
@@ -126,15 +140,7 @@ def main(_):
         f"batch {cfg.agent.batch_size}, device {common.device_name()}", flush=True)
   loop.train(cfg, FLAGS.out, resume=FLAGS.resume,
              provenance={"command": common.command_line(), "device": common.device_name()})
-  final_path = os.path.join(FLAGS.out, "final.json")
-  with open(final_path) as f:
-    final = json.load(f)
-  final["threshold"] = FLAGS.threshold
-  for s, cross in zip(final["seeds"], first_crossings(FLAGS.out, FLAGS.threshold)):
-    s["threshold_env_steps"] = None if cross is None else cross[0]
-    s["threshold_wall_s"] = None if cross is None else cross[1]
-  with open(final_path, "w") as f:
-    json.dump(final, f, indent=2)
+  final = add_crossings(FLAGS.out, FLAGS.threshold)
   print(f"held-out {FLAGS.final_episodes}-episode success per seed, best (last): " + " ".join(
       f"{s['success_rate']:.3f} [{s['success_ci95'][0]:.3f}, {s['success_ci95'][1]:.3f}] "
       f"({s['last']['success_rate']:.3f})" for s in final["seeds"])

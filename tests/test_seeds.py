@@ -62,6 +62,13 @@ def test_multi_seed_run_logs_exports_resumes_and_scores_held_out(tmp_path):
     final = json.load(f)
   assert final["final_episodes"] == 6 and len(final["seeds"]) == 2
   assert all(s["episodes"] == 6 and s["last"]["episodes"] == 6 for s in final["seeds"])
+  # bench/train_seeds.py's rows come from such a folder (train.csv and eval.csv with a seed column).
+  from bench import train_seeds
+  train_seeds.add_crossings(full, threshold=0.0)
+  rows = train_seeds.result_rows(full, "learning/tiny", 4)
+  metrics = {(b, m) for b, _, m, _ in rows}
+  assert ("learning/tiny_seed1", "first_eval_ge_0_env_steps") in metrics
+  assert ("learning/tiny_2seeds", "env_steps_per_s_all_seeds_median_chunk") in metrics and len(rows) == 2 * 6 + 3
   # The run folder stands for its best seed's best policy.
   best = max(range(2), key=lambda i: (final["seeds"][i]["selection_eval_success"], -i))
   assert policy_lib.best_policy_dir(full) == os.path.join(full, f"seed{best}", "policy_best")
