@@ -160,3 +160,26 @@ def test_a_row_cut_by_a_kill_is_dropped_on_resume(tmp_path):
   cut.write({"env_steps": 100, "loss": 1.0})
   with open(path) as f:
     assert f.read().splitlines() == ["env_steps,loss", "100,1.0"]
+
+
+@pytest.mark.slow
+def test_a_full_disk_ends_the_run_in_one_line_and_resume_continues(tmp_path):
+  """A real filesystem too small for the second checkpoint (tmpfs; needs root, skipped without)."""
+  mnt = tmp_path / "small"
+  mnt.mkdir()
+  if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=900k", "tmpfs", str(mnt)], capture_output=True).returncode:
+    pytest.skip("cannot mount a small tmpfs here (needs root)")
+  try:
+    d = str(mnt / "run")
+    flags = [*TINY, "--buffer_size=20000", "--total_steps=600", f"--logdir={d}"]
+    r = train_cli(*flags)
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "No space left on device" in r.stderr, r.stderr
+    kept = checkpoint.latest_step(os.path.join(d, "checkpoints"))
+    assert kept is not None and f"checkpoint ({kept}) is intact" in r.stderr
+    subprocess.run(["mount", "-o", "remount,size=16m", str(mnt)], check=True)
+    r = train_cli(*flags, "--resume")
+    assert r.returncode == 0, r.stderr
+    assert checkpoint.latest_step(os.path.join(d, "checkpoints")) == 600
+  finally:
+    subprocess.run(["umount", str(mnt)], capture_output=True)

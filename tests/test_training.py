@@ -245,3 +245,8 @@ def test_a_run_that_cannot_fit_is_refused_before_allocation():
   assert est["buffer"] == 10_000_000 * 4 * (2 * obs + act + 3) + 8
   small = tiny_config()
   assert memory.check(Trainer(small, CaptureEnv(small.env)), device=Device()) == ""
+
+  class Tight(Device):  # room for the estimate, with less than 10% to spare
+    def memory_stats(self):
+      return {"bytes_limit": int(est["need"] / 0.95), "bytes_in_use": 0}
+  assert memory.check(tr, device=Tight()).startswith("warning: this run needs about")

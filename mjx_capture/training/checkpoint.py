@@ -9,6 +9,8 @@ with a message instead of a traceback from deep inside JAX.
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
 from typing import Any, Optional
 
@@ -42,7 +44,6 @@ def save(directory: str, step: int, state: Any, config: dict, keep: int = 3,
          exclude: tuple[str, ...] = ()) -> None:
   """Saves `state` (a pytree) as checkpoint `step`. `exclude`: top-level fields to leave out
   (e.g. 'buffer'); they are restored from the freshly built state instead."""
-  import orbax.checkpoint as ocp
 
   parts = _split(state, exclude)
   leaves = jax.tree.leaves(parts)
@@ -50,19 +51,45 @@ def save(directory: str, step: int, state: Any, config: dict, keep: int = 3,
   items = {f"l{i:05d}": x for i, x in enumerate(leaves) if np.size(x) > 0}
   meta = {"manifest": _manifest(leaves), "config": config, "exclude": list(exclude), "step": step}
   try:
-    mngr = _manager(directory, keep)
-    try:
-      mngr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(items),
-                                              meta=ocp.args.JsonSave(meta)))
-      mngr.wait_until_finished()
-    finally:
-      mngr.close()
+    with _orbax_errors_held_back():
+      _save(directory, step, keep, items, meta)
   except Exception as e:  # orbax and tensorstore raise many types (OSError, ValueError, XlaRuntimeError)
     previous = [s for s in complete_steps(directory) if s != step]
     kept = f"the last complete checkpoint ({max(previous)}) is intact" if previous else "no earlier checkpoint exists"
-    reason = " ".join(str(e).split())[:300]
+    reason = " ".join(str(e).split())
+    if len(reason) > 300:  # tensorstore's messages hold whole paths; the cause is at their end
+      reason = f"{reason[:120]} ... {reason[-170:]}"
     raise CheckpointError(f"writing checkpoint {step} to {directory} failed ({type(e).__name__}: {reason}); "
                           f"{kept}: fix the cause (e.g. free disk space) and continue with --resume") from None
+
+
+def _save(directory, step, keep, items, meta):
+  import orbax.checkpoint as ocp
+
+  mngr = _manager(directory, keep)
+  try:
+    mngr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(items),
+                                            meta=ocp.args.JsonSave(meta)))
+    mngr.wait_until_finished()
+  finally:
+    mngr.close()
+
+
+class _FromOrbax(logging.Filter):
+  def filter(self, record):
+    return not (record.levelno >= logging.ERROR and "orbax" in record.pathname)
+
+
+@contextlib.contextmanager
+def _orbax_errors_held_back():
+  """Orbax's worker threads log each failed write with its traceback (ERROR:absl:...) before the
+  failure reaches us; save() reports it once, in one line, so those records are dropped."""
+  flt, logger = _FromOrbax(), logging.getLogger("absl")
+  logger.addFilter(flt)
+  try:
+    yield
+  finally:
+    logger.removeFilter(flt)
 
 
 def complete_steps(directory: str) -> list[int]:
