@@ -29,7 +29,8 @@ from bench import common  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FLAGS = flags.FLAGS
-CHUNK = 100  # env steps per chunk: 4 envs x 25 iterations
+NUM_ENVS, ITERS_PER_CHUNK = 4, 25
+CHUNK = NUM_ENVS * ITERS_PER_CHUNK  # env steps per chunk, one train.csv row each
 
 
 def _define_flags():
@@ -42,7 +43,8 @@ def _define_flags():
 
 
 def run_flags(logdir: str) -> list[str]:
-  return ["--preset=cpu", "--num_envs=4", "--iters_per_chunk=25", "--learning_starts=100", "--batch_size=32",
+  return ["--preset=cpu", f"--num_envs={NUM_ENVS}", f"--iters_per_chunk={ITERS_PER_CHUNK}", "--learning_starts=100",
+          "--batch_size=32",
           "--buffer_size=2000", "--hidden=32,32", "--eval_episodes=4", "--eval_every=1000",
           f"--checkpoint_every={FLAGS.checkpoint_every}", f"--total_steps={FLAGS.total_steps}",
           f"--logdir={logdir}", "--progress=false"]

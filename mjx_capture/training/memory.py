@@ -50,8 +50,8 @@ def estimate(trainer) -> dict:
   env_batch = tree_bytes(state.env_state)
   buffer = tree_bytes(state.buffer)
   episodes = max(cfg.train.eval_episodes, cfg.train.heldout_episodes)
-  one_env = jax.eval_shape(trainer.auto_env.reset, jax.random.PRNGKey(0))
-  eval_batch = tree_bytes(one_env) * episodes * seeds
+  # Every leaf of the env batch has the env axis first: an evaluation batch is the same per env.
+  eval_batch = env_batch // cfg.train.num_envs * episodes * seeds
   need = (per_seed + (ENV_STEP_COPIES - 1) * env_batch) * seeds + ENV_STEP_COPIES * eval_batch
   # A sharded run splits envs, buffer and evaluation episodes over its devices.
   return {"need": need // devices, "buffer": buffer * seeds // devices, "env_batch": env_batch * seeds // devices,
