@@ -30,7 +30,7 @@ FLAGS = flags.FLAGS
 
 def main(_):
   n = FLAGS.num_envs
-  cfg = preset("cpu", sac={"buffer_size": 10_000, "learning_starts": 0},
+  cfg = preset("cpu", agent={"buffer_size": 10_000, "learning_starts": 0},
                train={"num_envs": n, "iters_per_chunk": 2, "eval_episodes": 4})
   tr = Trainer(cfg, CaptureEnv(cfg.env))
   est = memory.estimate(tr)

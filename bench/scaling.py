@@ -44,7 +44,7 @@ def env_rate(env, mesh, n):
 
 
 def train_rate(n, d):
-  cfg = preset(FLAGS.preset, sac={"learning_starts": 0, "replay_groups": d},
+  cfg = preset(FLAGS.preset, agent={"learning_starts": 0, "replay_groups": d},
                train={"num_envs": n, "iters_per_chunk": FLAGS.iters, "devices": d})
   tr = Trainer(cfg, CaptureEnv(cfg.env))
   compile_s, t, _ = common.time_chunks(tr, tr.init(jax.random.PRNGKey(0)), FLAGS.repeats)

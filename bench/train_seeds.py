@@ -51,7 +51,8 @@ def _define_flags():
   flags.DEFINE_float("utd", None, "Updates per env transition (default: the preset's).")
   flags.DEFINE_integer("learning_starts", None, "Random-action transitions before learning.")
   flags.DEFINE_integer("buffer_size", None, "Replay capacity per seed.")
-  flags.DEFINE_list("sac", [], "Other SAC overrides as name=value, e.g. tau=0.01,gamma=0.98.")
+  flags.DEFINE_list("agent_overrides", [], "Other agent config fields as name=value, e.g. "
+                    "tau=0.01,gamma=0.98.")
   flags.DEFINE_string("out", "runs/seeds", "Output folder (a run folder of train.py's format).")
   flags.DEFINE_bool("resume", False, "Continue the run in --out from its latest checkpoint.")
   flags.DEFINE_integer("checkpoint_every", None, "Env steps per seed between checkpoints (default: the preset's).")
@@ -132,10 +133,10 @@ def main(_):
                heldout_episodes=FLAGS.final_episodes)
   if FLAGS.checkpoint_every is not None:
     train["checkpoint_every"] = FLAGS.checkpoint_every
-  sac = _parse_overrides(FLAGS.sac)
-  sac.update({k: getattr(FLAGS, k) for k in ("batch_size", "utd", "learning_starts", "buffer_size")
+  agent = _parse_overrides(FLAGS.agent_overrides)
+  agent.update({k: getattr(FLAGS, k) for k in ("batch_size", "utd", "learning_starts", "buffer_size")
               if getattr(FLAGS, k) is not None})
-  cfg = preset(FLAGS.preset, env={"tactile": FLAGS.tactile}, sac=sac, train=train)
+  cfg = preset(FLAGS.preset, env={"tactile": FLAGS.tactile}, agent=agent, train=train)
   print(f"{FLAGS.seeds} seeds x {cfg.train.num_envs} envs, tactile={FLAGS.tactile}, "
         f"batch {cfg.agent.batch_size}, device {common.device_name()}", flush=True)
   loop.train(cfg, FLAGS.out, resume=FLAGS.resume,

@@ -44,11 +44,11 @@ def main(_):
   print(f"{'num_envs':>8} {'compile_s':>9} {'train steps/s':>14} {'updates/s':>10} "
         f"{'bare env steps/s':>17} {'ratio':>6}")
   for n in map(int, FLAGS.num_envs):
-    sac = {"learning_starts": 0}
+    agent = {"learning_starts": 0}
     for k in ("batch_size", "utd", "buffer_size"):
       if getattr(FLAGS, k) is not None:
-        sac[k] = getattr(FLAGS, k)
-    cfg = preset(FLAGS.preset, env={"tactile": FLAGS.tactile}, sac=sac,
+        agent[k] = getattr(FLAGS, k)
+    cfg = preset(FLAGS.preset, env={"tactile": FLAGS.tactile}, agent=agent,
                  train={"num_envs": n, "iters_per_chunk": FLAGS.iters})
     env = CaptureEnv(cfg.env)
     tr = Trainer(cfg, env)

@@ -1,9 +1,10 @@
 """The command line: flags generated from the config dataclasses, one-line errors, quiet imports.
 
 `define_config_flags()` gives every field of EnvConfig (with its randomization and reward
-sections), SACConfig and TrainConfig a flag of its own name, typed by the field and documented by
-the field's docstring, so a new field is a flag without a second edit; `config_overrides()` reads
-back the ones the user set, as preset() overrides. Nothing here imports JAX.
+sections), every registered agent's config (agents/__init__.py) and TrainConfig a flag of its own
+name, typed by the field and documented by the field's docstring, so a new field is a flag
+without a second edit; `config_overrides()` reads back the ones the user set, as preset()
+overrides; `--agent` picks the agent. Nothing here imports JAX.
 """
 
 from __future__ import annotations
@@ -19,7 +20,9 @@ from typing import Any, Callable
 
 from absl import flags
 
+from mjx_capture import agents
 from mjx_capture import config as config_lib
+from mjx_capture.agents.config import AgentConfig
 from mjx_capture.config import ConfigError
 
 EXIT_USAGE = 2
@@ -91,25 +94,28 @@ def guarded(main: Callable[[], int], prog: str, expected: tuple[type, ...]) -> N
 
 
 # (section path in preset() overrides, dataclass). Nested sections of EnvConfig get no flag of
-# their own; their fields do.
+# their own; their fields do. Every registered agent's fields are flags of the agent section.
 CONFIG_SECTIONS = (
     (("env",), config_lib.EnvConfig),
     (("env", "randomization"), config_lib.RandomizationConfig),
     (("env", "reward"), config_lib.RewardConfig),
-    (("sac",), config_lib.SACConfig),
+    *((("agent",), agents.config_class(name)) for name in agents.REGISTRY),
     (("train",), config_lib.TrainConfig),
 )
+_SHARED_AGENT_FIELDS = {f.name for f in dataclasses.fields(AgentConfig)}
 
 
 def field_docs(cls) -> dict[str, str]:
-  """The attribute docstrings of a dataclass (the string literal under each field)."""
-  tree = ast.parse(inspect.getsource(cls))
-  body = tree.body[0].body
+  """The attribute docstrings of a dataclass and its dataclass bases (the string literal under
+  each field; a subclass's own wins)."""
   docs = {}
-  for node, nxt in zip(body, body[1:] + [None]):
-    if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(nxt, ast.Expr) \
-        and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str):
-      docs[node.target.id] = " ".join(nxt.value.value.split())
+  for klass in reversed([k for k in cls.__mro__ if dataclasses.is_dataclass(k)]):
+    tree = ast.parse(inspect.getsource(klass))
+    body = next(n for n in tree.body if isinstance(n, ast.ClassDef)).body
+    for node, nxt in zip(body, body[1:] + [None]):
+      if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(nxt, ast.Expr) \
+          and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str):
+        docs[node.target.id] = " ".join(nxt.value.value.split())
   return docs
 
 
@@ -134,6 +140,8 @@ def _flag_fields():
     for f in dataclasses.fields(cls):
       if dataclasses.is_dataclass(f.default):
         continue
+      if f.name in seen and path == ("agent",) and f.name in _SHARED_AGENT_FIELDS:
+        continue  # a field every agent shares is one flag
       if f.name in seen:
         raise ValueError(f"config field {f.name!r} of {cls.__name__} and {seen[f.name]} would share a flag")
       seen[f.name] = cls.__name__
@@ -146,7 +154,11 @@ def _flag_fields():
 
 
 def define_config_flags(flag_values=flags.FLAGS) -> None:
-  """One flag per config field, default None (= the preset's value). Idempotent."""
+  """One flag per config field, default None (= the preset's value), and --agent. Idempotent."""
+  if "agent" not in flag_values:
+    flags.DEFINE_enum("agent", None, list(agents.REGISTRY),
+                      f"The learner (agents/__init__.py) [default {agents.DEFAULT}; the preset's]",
+                      flag_values=flag_values)
   for path, f, typ, elem, doc in _flag_fields():
     if f.name in flag_values:
       continue
@@ -173,6 +185,8 @@ def define_config_flags(flag_values=flags.FLAGS) -> None:
 def config_overrides(flag_values=flags.FLAGS) -> dict:
   """The config fields the user set on the command line, nested as preset() takes them."""
   out: dict = {}
+  if flag_values["agent"].value is not None:
+    out["agent"] = {"name": flag_values["agent"].value}
   for path, f, typ, elem, _ in _flag_fields():
     value = getattr(flag_values, f.name)
     if value is None:

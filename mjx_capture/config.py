@@ -14,12 +14,14 @@ import dataclasses
 import math
 from typing import Any, Mapping
 
+from mjx_capture import agents
+from mjx_capture.agents.config import AgentConfig
 from mjx_capture.agents.sac.config import SACConfig
 from mjx_capture.task import reward_terms
 from mjx_capture.validation import ConfigError, check, check_nonneg, check_range
 
 __all__ = ["ConfigError", "EnvConfig", "PRESETS", "RandomizationConfig", "RewardConfig", "RunConfig",
-           "SACConfig", "TrainConfig", "preset"]
+           "SACConfig", "AgentConfig", "TrainConfig", "preset"]
 
 OBS_MODES = ("paper", "rot6d")
 
@@ -279,40 +281,53 @@ class RunConfig:
 
   env: EnvConfig = EnvConfig()
   """The task."""
-  sac: SACConfig = SACConfig()
-  """The learner; `agent` reads it (config.json files name the section `sac`)."""
+  agent: AgentConfig = SACConfig()
+  """The learner: the config of a registered agent (agents/__init__.py), which it names."""
   train: TrainConfig = TrainConfig()
   """The run."""
 
   def __post_init__(self):
-    g, n, d = self.sac.replay_groups, self.train.num_envs, self.train.devices
+    check(isinstance(self.agent, AgentConfig),
+          f"agent must be an agent's config (AgentConfig), got {type(self.agent).__name__}")
+    g, n, d = self.agent.replay_groups, self.train.num_envs, self.train.devices
     check(g % d == 0, f"replay_groups ({g}) must be a multiple of devices ({d}): each device "
            "holds whole groups of the replay buffer")
     check(n % g == 0, f"num_envs ({n}) must be a multiple of replay_groups ({g})")
-    check(self.sac.buffer_size // g >= n // g,
-           f"buffer_size ({self.sac.buffer_size}) must hold at least one iteration ({n} transitions)")
-
-  @property
-  def agent(self) -> SACConfig:
-    """The learner's config (the training loop reads its batch, replay and schedule fields)."""
-    return self.sac
+    check(self.agent.buffer_size // g >= n // g,
+           f"buffer_size ({self.agent.buffer_size}) must hold at least one iteration ({n} transitions)")
 
   def to_dict(self) -> dict:
-    return dataclasses.asdict(self)
+    """JSON-able; the agent section carries its agent's `name` first."""
+    d = dataclasses.asdict(self)
+    d["agent"] = {"name": self.agent.name, **d["agent"]}
+    return d
 
   @classmethod
   def from_dict(cls, d: Mapping[str, Any]) -> "RunConfig":
-    return _from_dict(cls, d)
+    if not isinstance(d, Mapping):
+      raise ConfigError(f"RunConfig expects a mapping, got {type(d).__name__}")
+    d = dict(d)
+    if "sac" in d:  # config.json files written before agents were named hold SAC as `sac`
+      if "agent" in d:
+        raise ConfigError("config has both an `agent` and a legacy `sac` section")
+      d["agent"] = {"name": "sac", **d.pop("sac")}
+    unknown = set(d) - {"env", "agent", "train"}
+    if unknown:
+      raise ConfigError(f"unknown RunConfig field(s): {', '.join(sorted(unknown))}")
+    agent = dict(d.get("agent", {}))
+    agent_cls = agents.config_class(agent.pop("name", agents.DEFAULT))
+    return cls(env=_from_dict(EnvConfig, d.get("env", {})), agent=_from_dict(agent_cls, agent),
+               train=_from_dict(TrainConfig, d.get("train", {})))
 
 
 # Named presets. Each documents where its numbers come from.
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # Paper Table I, SB3 defaults for what the table omits.
-    "paper": {"sac": {}, "train": {}},
+    "paper": {"agent": {"name": "sac"}, "train": {}},
     # Wall-clock on one GPU (FastSAC / FastTD3 recipe: large batch, LayerNorm critics, observation
     # normalisation, many parallel envs, a higher UTD per wall-second). Tuned in bench/RESULTS.md.
     # Few, very large updates per iteration: 8 updates of 8192 per 2048 transitions.
-    "fast": {"sac": {"batch_size": 8192, "critic_layer_norm": True, "obs_norm": True,
+    "fast": {"agent": {"name": "sac", "batch_size": 8192, "critic_layer_norm": True, "obs_norm": True,
                      "utd": 1 / 256, "learning_starts": 100_000, "buffer_size": 2_000_000},
              "train": {"num_envs": 2048, "total_steps": 50_000_000, "iters_per_chunk": 50,
                        "eval_every": 2_000_000, "eval_episodes": 1000,
@@ -320,12 +335,12 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # One H100, wall-clock to a high success rate (bench/RESULTS.md, "Learning on the GPU"): the
     # `cpu` preset's recipe, which learned fastest per update on the CPU, at the paper's batch and
     # 8x the envs; UTD 1/16 keeps updates, not physics, the bottleneck (16 updates per env step).
-    "gpu": {"sac": {"batch_size": 1024, "obs_norm": True, "critic_layer_norm": True,
+    "gpu": {"agent": {"name": "sac", "batch_size": 1024, "obs_norm": True, "critic_layer_norm": True,
                     "utd": 1 / 16, "learning_starts": 10_000},
             "train": {"num_envs": 256, "total_steps": 50_000_000, "iters_per_chunk": 50,
                       "eval_every": 500_000, "eval_episodes": 256, "checkpoint_every": 5_000_000}},
     # A run that fits about ten minutes of this project's 2-core CPU (README's first command).
-    "cpu": {"sac": {"batch_size": 256, "buffer_size": 200_000, "obs_norm": True,
+    "cpu": {"agent": {"name": "sac", "batch_size": 256, "buffer_size": 200_000, "obs_norm": True,
                     "critic_layer_norm": True, "utd": 1 / 16, "learning_starts": 5_000},
             "train": {"num_envs": 32, "total_steps": 600_000, "iters_per_chunk": 100,
                       "eval_every": 200_000, "eval_episodes": 256, "checkpoint_every": 200_000}},
@@ -345,13 +360,26 @@ def _with(base, values: Mapping[str, Any]):
 
 
 def preset(name: str, **overrides: dict[str, Any]) -> RunConfig:
-  """A RunConfig from a named preset, with per-section overrides ({'sac': {...}, ...}; the env
-  section may nest {'randomization': {...}, 'reward': {...}})."""
+  """A RunConfig from a named preset, with per-section overrides ({'agent': {...}, ...}; the env
+  section may nest {'randomization': {...}, 'reward': {...}}; the agent section's `name` picks
+  another registered agent, which keeps the preset's AgentConfig fields and its own defaults for
+  the rest)."""
   if name not in PRESETS:
     raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
+  unknown = set(overrides) - {"env", "agent", "train"}
+  if unknown:
+    raise ConfigError(f"unknown config section(s): {', '.join(sorted(unknown))}; "
+                      "sections are env, agent, train")
   sections = {}
-  for section, cls in (("env", EnvConfig), ("sac", SACConfig), ("train", TrainConfig)):
+  for section, cls in (("env", EnvConfig), ("agent", None), ("train", TrainConfig)):
     values = dict(PRESETS[name].get(section, {}))
-    values.update(overrides.get(section, {}))
+    if section == "agent":
+      chosen = overrides.get("agent", {}).get("name", values.get("name", agents.DEFAULT))
+      if chosen != values.get("name", agents.DEFAULT):  # keep the preset's replay and schedule only
+        shared = {f.name for f in dataclasses.fields(AgentConfig)}
+        values = {k: v for k, v in values.items() if k in shared}
+      values.pop("name", None)
+      cls = agents.config_class(chosen)
+    values.update({k: v for k, v in overrides.get(section, {}).items() if k != "name"})
     sections[section] = _with(cls(), values)
   return RunConfig(**sections)

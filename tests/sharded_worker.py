@@ -18,7 +18,7 @@ from mjx_capture.training.trainer import Trainer
 
 def config(devices, groups):
   return preset("cpu", env={"tactile": True},
-                sac={"learning_starts": 32, "batch_size": 32, "buffer_size": 1024, "utd": 0.25,
+                agent={"learning_starts": 32, "batch_size": 32, "buffer_size": 1024, "utd": 0.25,
                      "actor_hidden": (32, 32), "critic_hidden": (32, 32), "replay_groups": groups},
                 train={"num_envs": 8, "iters_per_chunk": 12, "devices": devices})
 

@@ -97,15 +97,15 @@ def test_every_config_field_is_a_documented_flag():
   over = cli.config_overrides(fv)
   cfg = preset("cpu", **over)
   assert cfg.env.tactile and cfg.env.obs_mode == "rot6d" and cfg.env.randomization.action_noise == 0.2
-  assert cfg.env.reward.term_scales == (1.0, 1.0, 1.0, 2.0) and cfg.sac.gamma == 0.995
-  assert cfg.sac.critic_hidden == (64, 64) and cfg.train.seeds == 2
-  assert cfg.sac.batch_size == PRESETS["cpu"]["sac"]["batch_size"]  # unset flags keep the preset's
+  assert cfg.env.reward.term_scales == (1.0, 1.0, 1.0, 2.0) and cfg.agent.gamma == 0.995
+  assert cfg.agent.critic_hidden == (64, 64) and cfg.train.seeds == 2
+  assert cfg.agent.batch_size == PRESETS["cpu"]["agent"]["batch_size"]  # unset flags keep the preset's
 
 
 def test_preset_overrides_nest_and_name_unknown_fields():
   cfg = preset("gpu", env={"randomization": {"target_lin_vel_max": 0.1}}, train={"seeds": 3})
   assert cfg.env.randomization.target_lin_vel_max == 0.1 and cfg.env.randomization.action_noise == 0.1
   with pytest.raises(ConfigError, match="gammma"):
-    preset("gpu", sac={"gammma": 0.9})
+    preset("gpu", agent={"gammma": 0.9})
   with pytest.raises(ConfigError, match="seeds .* runs on one device"):
     preset("gpu", train={"seeds": 2, "devices": 2, "num_envs": 256})

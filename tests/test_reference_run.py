@@ -18,7 +18,7 @@ REFERENCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "re
 
 def _config():
   return preset("cpu", env={"tactile": True},
-                sac={"learning_starts": 100, "batch_size": 32, "buffer_size": 1000,
+                agent={"learning_starts": 100, "batch_size": 32, "buffer_size": 1000,
                      "actor_hidden": (32, 32), "critic_hidden": (32, 32)},
                 train={"num_envs": 4, "iters_per_chunk": 25, "total_steps": 300})
 

@@ -24,7 +24,7 @@ TINY = ["--preset=cpu", "--num_envs=4", "--iters_per_chunk=25", "--learning_star
 
 
 def tiny(**train):
-  return preset("cpu", sac={"learning_starts": 100, "batch_size": 32, "buffer_size": 1000,
+  return preset("cpu", agent={"learning_starts": 100, "batch_size": 32, "buffer_size": 1000,
                             "actor_hidden": (32, 32), "critic_hidden": (32, 32)},
                 train={"num_envs": 4, "iters_per_chunk": 25, "total_steps": 300, "eval_episodes": 4,
                        "eval_every": 200, "checkpoint_every": 100, **train})

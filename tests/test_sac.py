@@ -104,7 +104,7 @@ def test_temperature_tuning_moves_toward_target_entropy():
 @pytest.fixture(scope="module")
 def reach_trainer():
   cfg = RunConfig(
-      sac=SACConfig(actor_hidden=(64, 64), critic_hidden=(64, 64), batch_size=128,
+      agent=SACConfig(actor_hidden=(64, 64), critic_hidden=(64, 64), batch_size=128,
                     buffer_size=20_000, utd=0.25, learning_starts=1000, actor_lr=1e-3,
                     critic_lr=1e-3),
       train=TrainConfig(num_envs=16, iters_per_chunk=125, total_steps=24_000))
@@ -123,7 +123,7 @@ def test_sac_learns_point_reach_without_retracing(reach_trainer):
   # 4 updates per iteration of 16 envs (utd 0.25), from the first iteration that ends at or
   # beyond learning_starts: iterations 63 (1,008 transitions) to 1,500.
   n, iters = tr.cfg.train.num_envs, tr.cfg.train.total_steps // tr.cfg.train.num_envs
-  first = -(-tr.cfg.sac.learning_starts // n)
+  first = -(-tr.cfg.agent.learning_starts // n)
   assert int(ts.agent.updates) == (iters - first + 1) * 4
   # Optimal mean per-step reward is ~0.9 (the first steps are spent reaching the origin).
   assert before < 0.5 and after > 0.8, (before, after)

@@ -19,7 +19,7 @@ from mjx_capture.training.trainer import Trainer
 
 def tiny(seeds, **train):
   return preset("cpu", env={"tactile": True},
-                sac={"learning_starts": 100, "batch_size": 32, "buffer_size": 1000,
+                agent={"learning_starts": 100, "batch_size": 32, "buffer_size": 1000,
                      "actor_hidden": (32, 32), "critic_hidden": (32, 32)},
                 train={"num_envs": 4, "iters_per_chunk": 25, "total_steps": 300, "seeds": seeds,
                        "eval_episodes": 4, "eval_every": 200, "checkpoint_every": 100, **train})

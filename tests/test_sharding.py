@@ -72,9 +72,9 @@ def test_train_cli_on_two_devices_resumes_on_one(tmp_path):
       return json.load(f)
 
   cfg = run("--total_steps=400", devices=2)
-  assert cfg["train"]["devices"] == 2 and cfg["sac"]["replay_groups"] == 2
+  assert cfg["train"]["devices"] == 2 and cfg["agent"]["replay_groups"] == 2
   cfg = run("--total_steps=600", "--resume", "--devices=1", devices=2)
-  assert cfg["train"]["devices"] == 1 and cfg["sac"]["replay_groups"] == 2
+  assert cfg["train"]["devices"] == 1 and cfg["agent"]["replay_groups"] == 2
   with open(os.path.join(logdir, "train.csv")) as f:
     steps = [int(float(line.split(",")[0])) for line in f.readlines()[1:]]
   assert steps == [200, 400, 600]

@@ -28,7 +28,7 @@ TINY_FLAGS = ["--preset=cpu", "--num_envs=4", "--iters_per_chunk=25", "--total_s
 
 def tiny_config(tactile=False):
   return preset("cpu", env={"tactile": tactile},
-                sac={"learning_starts": 100, "batch_size": 32, "buffer_size": 1000,
+                agent={"learning_starts": 100, "batch_size": 32, "buffer_size": 1000,
                      "actor_hidden": (32, 32), "critic_hidden": (32, 32)},
                 train={"num_envs": 4, "iters_per_chunk": 25, "total_steps": 300,
                        "eval_episodes": 4, "eval_every": 200, "checkpoint_every": 100})
@@ -200,8 +200,8 @@ def test_exact_cli_spelling_parses():
   finally:
     train.FLAGS.unparse_flags()
   assert cfg.env.tactile is True and cfg.train.num_envs == 512
-  assert cfg.train.devices == jax.device_count() and cfg.sac.replay_groups == cfg.train.devices
-  assert cfg.sac.batch_size == 1024 and cfg.sac.gamma == 0.99 and cfg.sac.buffer_size == 1_000_000
+  assert cfg.train.devices == jax.device_count() and cfg.agent.replay_groups == cfg.train.devices
+  assert cfg.agent.batch_size == 1024 and cfg.agent.gamma == 0.99 and cfg.agent.buffer_size == 1_000_000
 
 
 def test_train_chunk_traces_once_on_capture_env():
@@ -233,7 +233,7 @@ def test_a_run_that_cannot_fit_is_refused_before_allocation():
     def memory_stats(self):
       return {"bytes_limit": 2**30, "bytes_in_use": 0}
 
-  big = preset("cpu", sac={"buffer_size": 10_000_000})
+  big = preset("cpu", agent={"buffer_size": 10_000_000})
   tr = Trainer(big, CaptureEnv(big.env))
   with pytest.raises(MemoryError, match=r"needs about .* GiB .* but 1.00 GiB of Fake GPU memory is free; "
                                         r"lower --buffer_size"):

@@ -6,9 +6,9 @@
   python train.py --preset=gpu --tactile=true --seeds=3   # one GPU, 3 seeds in one program
   python train.py --devices=4                             # data-parallel over 4 of the visible devices
 
-Every field of the run's config is a flag of its own name (mjx_capture/config.py and
-agents/sac/config.py document them); unset flags take the preset's value. Also installed as
-`mjx-capture-train`.
+Every field of the run's config is a flag of its own name (mjx_capture/config.py,
+agents/config.py and each agent's config document them; --agent picks the learner); unset
+flags take the preset's value. Also installed as `mjx-capture-train`.
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ def build_config(logdir: str):
   from mjx_capture.config import preset
 
   over = cli.config_overrides()
-  sac, train = over.setdefault("sac", {}), over.setdefault("train", {})
+  agent, train = over.setdefault("agent", {}), over.setdefault("train", {})
   visible = jax.device_count()
   devices = FLAGS.devices or visible
   if (FLAGS.seeds or 1) > 1 and FLAGS.devices is None:
@@ -70,15 +70,16 @@ def build_config(logdir: str):
   if not 1 <= devices <= visible:
     raise ValueError(f"--devices={devices}: {visible} device(s) visible ({jax.devices()[0].platform})")
   train["devices"] = devices
-  sac["replay_groups"] = (FLAGS.replay_groups or _saved_config(logdir).get("sac", {}).get("replay_groups")
-                          or devices)
+  saved = _saved_config(logdir)
+  saved_agent = saved.get("agent", saved.get("sac", {}))  # `sac`: config.json before agents were named
+  agent["replay_groups"] = FLAGS.replay_groups or saved_agent.get("replay_groups") or devices
   if FLAGS.hidden is not None:
     try:
       hidden = tuple(int(h) for h in FLAGS.hidden)
     except ValueError:
       raise ValueError(f"--hidden must be integers, got {','.join(FLAGS.hidden)}") from None
-    sac.setdefault("actor_hidden", hidden)
-    sac.setdefault("critic_hidden", hidden)
+    agent.setdefault("actor_hidden", hidden)
+    agent.setdefault("critic_hidden", hidden)
   return preset(FLAGS.preset, **over)
 
 

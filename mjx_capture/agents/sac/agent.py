@@ -18,7 +18,7 @@ def make_agent(cfg: SACConfig, obs_size: int, action_size: int) -> Agent:
       explore=losses.make_policy(nets, deterministic=False),
       act=lambda params, obs: deterministic(params, obs, None),
       policy_params=lambda state: state.actor_params,
-      policy_meta={"agent": "sac", "action_size": action_size, "actor_hidden": list(cfg.actor_hidden)},
+      policy_meta={"agent": cfg.name, "action_size": action_size, "actor_hidden": list(cfg.actor_hidden)},
   )
 
 

@@ -1,0 +1,53 @@
+"""What every learner's config has: the fields the training loop reads (batch, replay, schedule).
+
+An agent's own config subclasses `AgentConfig`, adds its hyperparameters and names itself in the
+class variable `name` (the key of agents/__init__.py's registry and of config.json's `agent.name`).
+The trainer reads only the fields below; everything else belongs to the agent.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import ClassVar
+
+from mjx_capture.validation import check
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentConfig:
+  """Replay, batching and update schedule: the learner fields the training loop reads."""
+
+  name: ClassVar[str] = ""  # the registry name of the agent this config builds
+
+  batch_size: int = 1024
+  """Minibatch size of each gradient step (paper: 1024)."""
+  buffer_size: int = 1_000_000
+  """Replay capacity in transitions (paper: 1,000,000); one buffer per seed."""
+  utd: float = 0.25
+  """Gradient updates per environment transition. The paper's "train frequency 4" with one
+  gradient step means one update per 4 transitions (0.25); the reference code, with 4 envs
+  sharing that schedule, did one per 16 (0.0625)."""
+  learning_starts: int = 10_000
+  """Transitions collected with uniform random actions before learning starts (SB3: 100 for
+  one env; a batched collector fills far faster, so we warm the buffer more)."""
+  obs_norm: bool = False
+  """Normalise observations by running mean/std (not in the paper)."""
+  replay_groups: int = 1
+  """The replay buffer is split by environment into this many equal groups (env j belongs to
+  group j * groups // num_envs), each a ring of buffer_size / groups transitions, and every update
+  draws batch_size / groups transitions uniformly from each group. All groups fill at the same
+  rate, so this is stratified uniform replay, the same distribution as one group (1 = plain
+  uniform replay). A run sharded over D devices keeps each group on one device (groups must be a
+  multiple of D); train.py sets it to D unless told otherwise."""
+
+  def __post_init__(self):
+    check(self.batch_size >= 1, f"batch_size must be >= 1, got {self.batch_size}")
+    check(self.buffer_size >= self.batch_size,
+          f"buffer_size ({self.buffer_size}) must be >= batch_size ({self.batch_size})")
+    check(self.utd > 0, f"utd must be > 0, got {self.utd}")
+    check(self.learning_starts >= 0, "learning_starts must be >= 0")
+    check(self.replay_groups >= 1, f"replay_groups must be >= 1, got {self.replay_groups}")
+    check(self.batch_size % self.replay_groups == 0,
+          f"batch_size ({self.batch_size}) must be a multiple of replay_groups ({self.replay_groups})")
+    check(self.buffer_size % self.replay_groups == 0,
+          f"buffer_size ({self.buffer_size}) must be a multiple of replay_groups ({self.replay_groups})")
