@@ -203,6 +203,17 @@ def config_overrides(flag_values=flags.FLAGS) -> dict:
   return out
 
 
+def define_compile_cache_flag(flag_values=flags.FLAGS) -> None:
+  """--compile_cache, shared by train.py and eval.py (idempotent)."""
+  if "compile_cache" in flag_values:
+    return
+  from mjx_capture import compile_cache
+
+  flags.DEFINE_string("compile_cache", None, "Folder of JAX's persistent compilation cache: a second start on "
+                      f"this machine loads its compiled programs instead of recompiling [default "
+                      f"{compile_cache.default_dir()}; --compile_cache= turns it off].", flag_values=flag_values)
+
+
 def quiet_mjx_import() -> None:
   """Imports mujoco.mjx with its "Failed to import warp" lines held back: MJX prints them on
   stdout whenever the optional Warp backend is absent, and our users read them as errors. Any

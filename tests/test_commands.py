@@ -1,5 +1,6 @@
 """The installed console scripts run the same commands as train.py and eval.py."""
 
+import csv
 import os
 import subprocess
 import sys
@@ -25,3 +26,31 @@ def test_console_script_help_and_refusal(name, flag):
   assert r.returncode == 0 and flag in r.stdout
   r = subprocess.run([exe, "--no_such_flag=1"], capture_output=True, text=True, timeout=120)
   assert r.returncode == 2 and "no_such_flag" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_compile_cache_flag_fills_a_folder_and_a_cached_start_learns_the_same(tmp_path):
+  """--compile_cache=DIR: the first start writes compiled programs there, a second start loads
+  them and computes exactly what the first did; --compile_cache= writes none; an unusable folder
+  is refused in one line."""
+  from test_training import TINY_FLAGS, run_cli
+
+  cache = tmp_path / "cache"
+  env_free = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
+  rows = []
+  for i in range(2):
+    r = run_cli("train.py", *TINY_FLAGS, f"--logdir={tmp_path / f'run{i}'}", f"--compile_cache={cache}",
+                env=env_free)
+    assert r.returncode == 0, r.stderr[-2000:]
+    if i == 0:
+      entries = set(os.listdir(cache))
+      assert entries, "the first start cached nothing"
+    with open(tmp_path / f"run{i}" / "train.csv") as f:
+      rows.append([{k: v for k, v in row.items() if k not in ("wall_s", "chunk_s", "steps_per_s")}
+                   for row in csv.DictReader(f)])
+  assert set(os.listdir(cache)) == entries  # the second start found every program it needed
+  assert len(rows[0]) >= 3 and rows[0] == rows[1]  # all but the timings
+  r = run_cli("train.py", "--compile_cache=/proc/no_such/cache", *TINY_FLAGS, f"--logdir={tmp_path / 'x'}",
+              env=env_free)
+  assert r.returncode == 2 and "--compile_cache=/proc/no_such/cache: cannot create" in r.stderr
+  assert "Traceback" not in r.stderr

@@ -34,8 +34,8 @@ def tiny_config(tactile=False):
                        "eval_episodes": 4, "eval_every": 200, "checkpoint_every": 100})
 
 
-def run_cli(script, *args, timeout=600):
-  env = dict(os.environ, PYTHONPATH=ROOT)
+def run_cli(script, *args, timeout=600, env=None):
+  env = dict(os.environ if env is None else env, PYTHONPATH=ROOT)
   return subprocess.run([sys.executable, os.path.join(ROOT, script), *args], capture_output=True,
                         text=True, timeout=timeout, env=env, cwd=ROOT)
 

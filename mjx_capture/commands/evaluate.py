@@ -27,6 +27,7 @@ PROG = "eval.py"
 
 def define_flags() -> None:
   """eval.py's flags (idempotent: tests import this module)."""
+  cli.define_compile_cache_flag()
   if "policy" in FLAGS:
     return
   flags.DEFINE_string("policy", None, "Exported policy folder (policy.json + actor.msgpack), or a run folder "
@@ -71,11 +72,12 @@ def main() -> int:
   if FLAGS.video:
     cli.gl_defaults()  # before mujoco is imported
   cli.quiet_mjx_import()
+  from mjx_capture import compile_cache, render
   from mjx_capture import policy as policy_lib
-  from mjx_capture import render
   from mjx_capture.task import failures, reward_terms
   from mjx_capture.training import evaluation
 
+  compile_cache.enable(FLAGS.compile_cache)
   if not FLAGS.policy:
     raise ValueError("--policy is required (a folder written by train.py, e.g. runs/<run>/policy_best)")
   if FLAGS.episodes < 1:

@@ -27,6 +27,7 @@ PROG = "train.py"
 def define_flags() -> None:
   """The config fields' flags and the run's own (idempotent: tests import this module)."""
   cli.define_config_flags()
+  cli.define_compile_cache_flag()
   if "preset" in FLAGS:
     return
   from mjx_capture.config import PRESETS
@@ -84,10 +85,12 @@ def build_config(logdir: str):
 
 
 def main() -> int:
+  from mjx_capture import compile_cache
   from mjx_capture.policy import CheckpointError
   from mjx_capture.training import loop
   from mjx_capture.training.run_lock import FolderInUse
 
+  compile_cache.enable(FLAGS.compile_cache)
   if FLAGS.distributed:
     import jax
 
