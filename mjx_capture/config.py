@@ -248,6 +248,9 @@ class TrainConfig:
   heldout_episodes: int = 0
   """At the end, score every seed's best and last policy on this many episodes drawn with a key
   that neither training nor the periodic (selecting) evaluations use, into final.json; 0 = off."""
+  update_unroll: int = 1
+  """Gradient updates of one iteration unrolled in the compiled loop over them (lax.scan's
+  `unroll`): fewer loop trips, each a device-side branch, for a longer compile; same numbers."""
   devices: int = 1
   """Devices the run is data-parallel over (envs and replay split across them, one set of
   parameters, gradients averaged by XLA's collectives; see mjx_capture/training/mesh.py). train.py
@@ -263,6 +266,7 @@ class TrainConfig:
     check(self.keep_checkpoints >= 1, "keep_checkpoints must be >= 1")
     check(self.time_limit_s >= 0, "time_limit_s must be >= 0")
     check(self.devices >= 1, f"devices must be >= 1, got {self.devices}")
+    check(self.update_unroll >= 1, f"update_unroll must be >= 1, got {self.update_unroll}")
     check(self.seeds >= 1, f"seeds must be >= 1, got {self.seeds}")
     check(self.heldout_episodes >= 0, "heldout_episodes must be >= 0")
     check(self.seeds == 1 or self.devices == 1,

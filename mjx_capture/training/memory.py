@@ -41,8 +41,8 @@ def available_bytes(device=None) -> tuple[int, str]:
 
 
 def estimate(trainer) -> dict:
-  """Bytes the run needs: its trainer state (all seeds), the env batch's stepping copies, and the
-  largest evaluation batch with its own."""
+  """Bytes the run needs: its trainer state (all seeds), the env batch's stepping copies, the
+  minibatches of one iteration, and the largest evaluation batch with its own."""
   cfg = trainer.cfg
   seeds, devices = cfg.train.seeds, cfg.train.devices
   state = jax.eval_shape(trainer.init_state, jax.random.PRNGKey(0))
@@ -52,7 +52,9 @@ def estimate(trainer) -> dict:
   episodes = max(cfg.train.eval_episodes, cfg.train.heldout_episodes)
   # Every leaf of the env batch has the env axis first: an evaluation batch is the same per env.
   eval_batch = env_batch // cfg.train.num_envs * episodes * seeds
-  need = (per_seed + (ENV_STEP_COPIES - 1) * env_batch) * seeds + ENV_STEP_COPIES * eval_batch
+  # An iteration's minibatches are drawn at once (trainer.py): buffer rows, batch x updates.
+  minibatches = buffer // cfg.agent.buffer_size * cfg.agent.batch_size * trainer.updates_per_iter
+  need = (per_seed + (ENV_STEP_COPIES - 1) * env_batch + minibatches) * seeds + ENV_STEP_COPIES * eval_batch
   # A sharded run splits envs, buffer and evaluation episodes over its devices.
   return {"need": need // devices, "buffer": buffer * seeds // devices, "env_batch": env_batch * seeds // devices,
           "eval_batch": eval_batch // devices}

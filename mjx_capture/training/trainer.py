@@ -77,6 +77,25 @@ def seed_keys(seed: int, seeds: int) -> jax.Array:
   return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(seeds))
 
 
+def update_loop(agent, agent_state, buffer: replay.ReplayState, key: jax.Array, n: int, batch_size: int,
+                groups: int = 1, normalize=lambda obs: obs, shard_batch=lambda x: x, unroll: int = 1):
+  """`n` gradient steps on minibatches drawn uniformly from `buffer`: (agent state, mean metrics).
+
+  All n minibatches are drawn and normalised at once (one gather, as brax does), with the key of
+  update i being split(key, n)[i], as if each were drawn inside the loop; the loop is a lax.scan
+  unrolled by `unroll` (TrainConfig.update_unroll)."""
+  keys = jax.random.split(key, n)
+  batches = jax.vmap(lambda k: shard_batch(replay.sample(buffer, k, batch_size, groups)))(keys)
+  batches = batches.replace(obs=normalize(batches.obs), next_obs=normalize(batches.next_obs))
+
+  def one(s, xs):
+    batch, k = xs
+    return agent.update(s, batch, jax.random.fold_in(k, 1))
+
+  s, m = jax.lax.scan(one, agent_state, (batches, keys), unroll=min(unroll, n))
+  return s, jax.tree.map(jnp.mean, m)
+
+
 class Trainer:
   """Builds the pure functions of a run for a brax-style env (see task/env.py CaptureEnv)."""
 
@@ -159,13 +178,10 @@ class Trainer:
     env_steps = ts.env_steps + n
 
     def do_updates(agent_state):
-      def one(s, k):
-        batch = self.shard_batch(replay.sample(buffer, k, ac.batch_size, ac.replay_groups))
-        batch = batch.replace(obs=self.normalize(stats, batch.obs),
-                              next_obs=self.normalize(stats, batch.next_obs))
-        return self.agent.update(s, batch, jax.random.fold_in(k, 1))
-      s, m = jax.lax.scan(one, agent_state, jax.random.split(k_upd, self.updates_per_iter))
-      return s, jax.tree.map(jnp.mean, m), jnp.ones(())
+      s, m = update_loop(self.agent, agent_state, buffer, k_upd, self.updates_per_iter, ac.batch_size,
+                         ac.replay_groups, lambda o: self.normalize(stats, o), self.shard_batch,
+                         self.cfg.train.update_unroll)
+      return s, m, jnp.ones(())
 
     def skip(agent_state):
       shapes = jax.eval_shape(do_updates, agent_state)[1]

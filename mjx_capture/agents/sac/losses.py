@@ -55,7 +55,7 @@ def init(cfg: SACConfig, nets: Networks, key: jax.Array) -> SACState:
   obs = jnp.zeros((1, nets.obs_size))
   act = jnp.zeros((1, nets.action_size))
   actor_params = nets.actor.init(ka, obs)
-  critic_params = nets.critic.init(kc, obs, act)
+  critic_params = networks.init_twins(nets.critic, kc, obs, act)
   log_alpha = jnp.log(jnp.asarray(cfg.init_alpha, jnp.float32))
   actor_opt, critic_opt, alpha_opt = make_optimizers(cfg)
   return SACState(actor_params, critic_params, critic_params, log_alpha,

@@ -40,7 +40,14 @@ class Actor(nn.Module):
 
 
 class TwinCritic(nn.Module):
-  """(s, a) -> Q values of two independent critics, shape (2, ...)."""
+  """(s, a) -> Q values of two independent critics, shape (2, ...).
+
+  The two critics are one ensemble: their parameters are stacked on a leading axis of 2 and
+  applied by one vmapped MLP, so each layer is one batched matrix product instead of two (half
+  the kernels of an update's critic passes). `init_twins` initialises them exactly as two separate
+  MLPs named q0 and q1 would be (the layout before the ensemble), so a seed gives the same
+  critics as before.
+  """
 
   hidden: Sequence[int] = (256, 256)
   layer_norm: bool = False
@@ -48,8 +55,27 @@ class TwinCritic(nn.Module):
   @nn.compact
   def __call__(self, obs, action):
     x = jnp.concatenate([obs, action], axis=-1)
-    q = [MLP(self.hidden, 1, self.layer_norm, name=f"q{i}")(x)[..., 0] for i in range(2)]
-    return jnp.stack(q)
+    ensemble = nn.vmap(MLP, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=None,
+                       out_axes=0, axis_size=2)
+    return ensemble(self.hidden, 1, self.layer_norm, name="q")(x)[..., 0]
+
+
+class _SeparateTwins(nn.Module):
+  """Two critics as two modules: only to draw `init_twins`' initial parameters."""
+
+  hidden: Sequence[int]
+  layer_norm: bool
+
+  @nn.compact
+  def __call__(self, x):
+    return [MLP(self.hidden, 1, self.layer_norm, name=f"q{i}")(x) for i in range(2)]
+
+
+def init_twins(critic: TwinCritic, key, obs, action):
+  """TwinCritic parameters: q0 and q1 initialised as independent modules, stacked."""
+  x = jnp.concatenate([obs, action], axis=-1)
+  sep = _SeparateTwins(tuple(critic.hidden), critic.layer_norm).init(key, x)["params"]
+  return {"params": {"q": jax.tree.map(lambda a, b: jnp.stack([a, b]), sep["q0"], sep["q1"])}}
 
 
 def sample_action(mean, log_std, key):
