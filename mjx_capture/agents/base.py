@@ -1,16 +1,16 @@
 """What the training loop knows of a learner: an `Agent`, a frozen bundle of pure functions.
 
 In the spirit of brax's `make_losses` / `make_inference_fn` and rejax's algorithm pytree: the loop
-calls `init`, `update`, `explore` and `act`, reads `policy_params` for evaluation and export, and
-never looks inside the agent's state beyond its `updates` counter. A new agent is one folder under
-agents/ that returns this from its `make_agent` and registers its config's name in
-agents/__init__.py.
+calls `init`, `update`, `explore` and `act`, reads `policy_params` for evaluation and export
+(`behaviour_params`, where given, for exploration), and never looks inside the agent's state
+beyond its `updates` counter. A new agent is one folder under agents/ that returns this from its
+`make_agent` and registers its config's name in agents/__init__.py.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable
+from typing import Any, Callable, Optional
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,3 +27,7 @@ class Agent:
   """policy_params(state) -> what an exported policy needs to act."""
   policy_meta: dict
   """JSON-able description with which `agents.inference` rebuilds `act` from exported params."""
+  behaviour_params: Optional[Callable[[Any], Any]] = None
+  """behaviour_params(state) -> the parameters `explore` acts with while training, where they
+  differ from policy_params (e.g. an averaged actor is evaluated, the current one explores);
+  None = policy_params."""

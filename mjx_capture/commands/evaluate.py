@@ -125,6 +125,9 @@ def main() -> int:
     print(f"episodes          {s['episodes']} (seed {FLAGS.seed})")
     print(f"success rate      {s['success_rate']:.3f}  (95% CI {lo:.3f}-{hi:.3f})")
     print(f"contact rate      {s['contact_rate']:.4f} of steps; {s['episodes_with_contact']:.3f} of episodes touch")
+    print(f"clean captures    {s['clean_success_rate']:.3f} succeed with peak touch < "
+          f"{evaluation.CLEAN_PEAK_TOUCH_N:g} N; {s['no_contact_success_rate']:.3f} without any contact")
+    print(f"peak touch        {s['peak_touch']:.2f} N (mean over episodes of each one's largest summed force)")
     print(f"first success     step {s['first_success_step']:.1f} (mean over successful episodes)")
     print(f"longest streak    {s['longest_streak']:.1f} steps (mean)")
     terms = reward_terms.NAMES + ("total",)

@@ -29,7 +29,7 @@ ACTION_SIZE = 6  # translation (3) and rotation vector (3) of the gripper, body 
 # Per-step quantities copied to `metrics` (floats), so that wrappers and loggers see them all.
 # Per-episode running sums (info['sums']): divide by the step count for episode means.
 SUM_KEYS = rewards.TERMS + ("total", "in_contact", "enclosed", "touch")
-METRIC_KEYS = rewards.TERMS + ("total", "distance_m", "angle_rad", "touch", "in_contact",
+METRIC_KEYS = rewards.TERMS + ("total", "distance_m", "angle_rad", "touch", "peak_touch", "in_contact",
                                "enclosed", "success", "streak", "longest_streak",
                                "first_success_step", "nan_reset")
 # What a finished episode reports (AutoReset's info['episode']), and over which episodes each is
@@ -38,6 +38,7 @@ METRIC_KEYS = rewards.TERMS + ("total", "distance_m", "angle_rad", "touch", "in_
 EPISODE_METRICS: dict[str, str | None] = {
     "success": None, "first_success_step": "success", "longest_streak": None, "mean_total": None,
     **{f"mean_{t}": None for t in rewards.TERMS}, "mean_in_contact": None, "mean_touch": None,
+    "peak_touch": None,
 }
 
 
@@ -206,7 +207,8 @@ class CaptureEnv(Env):
     metrics = dict(state.metrics)
     metrics.update({t: named[t] for t in rewards.TERMS + ("distance_m", "angle_rad")})
     metrics.update(
-        total=reward, touch=touch, in_contact=contact.astype(jnp.float32),
+        total=reward, touch=touch, peak_touch=jnp.maximum(state.metrics["peak_touch"], touch),
+        in_contact=contact.astype(jnp.float32),
         enclosed=named["surrounding"], success=streak.success.astype(jnp.float32),
         streak=streak.current.astype(jnp.float32),
         longest_streak=streak.longest.astype(jnp.float32),

@@ -19,6 +19,9 @@ from mjx_capture.task.env import EPISODE_METRICS, CaptureEnv, episode_summary
 PER_EPISODE_KEYS = tuple(EPISODE_METRICS)
 # Per-step quantities a recorded trajectory keeps (besides the poses needed to render it).
 RECORDED_KEYS = ("total",) + rewards.TERMS + ("distance_m", "angle_rad", "touch", "streak", "success")
+# A "clean" capture succeeds with its peak summed normal force below this (issue 15: gentle enough
+# for a real target's appendages); `no_contact_success_rate` asks for no contact at all.
+CLEAN_PEAK_TOUCH_N = 10.0
 # Evaluation keys never overlap the training key stream; held-out scoring uses twice the offset.
 EVAL_SEED_OFFSET = 1_000_003
 
@@ -87,7 +90,10 @@ def summarize(per_episode: dict) -> dict:
       "success_ci95": [lo, hi],
       "contact_rate": float(ep["mean_in_contact"].mean()),
       "episodes_with_contact": float((ep["mean_in_contact"] > 0).mean()),
+      "no_contact_success_rate": float(((ep["success"] > 0) & (ep["mean_in_contact"] == 0)).mean()),
   }
+  if "peak_touch" in ep:
+    out["clean_success_rate"] = float(((ep["success"] > 0) & (ep["peak_touch"] < CLEAN_PEAK_TOUCH_N)).mean())
   for k, cond in EPISODE_METRICS.items():
     if k not in ep or k == "success":
       continue

@@ -108,6 +108,7 @@ class Trainer:
     self.shard_batch = lambda x: mesh_lib.constrain(x, batch)  # batch axis over the devices (or as is)
     self.auto_env = AutoReset(env)
     self.agent = agents.make(cfg.agent, env.observation_size, env.action_size)
+    self.behaviour_params = self.agent.behaviour_params or self.agent.policy_params
     self.updates_per_iter, self.update_every = update_schedule(cfg.train.num_envs, cfg.agent.utd)
     self.seeds = cfg.train.seeds
     self.trace_count = 0  # incremented each time the chunk is traced (tests assert it stays 1)
@@ -162,7 +163,7 @@ class Trainer:
     ac, n = self.cfg.agent, self.cfg.train.num_envs
     key, k_act, k_rand, k_upd = jax.random.split(ts.key, 4)
     obs = ts.env_state.obs
-    learned = self.agent.explore(self.agent.policy_params(ts.agent), self.normalize(ts.obs_stats, obs), k_act)
+    learned = self.agent.explore(self.behaviour_params(ts.agent), self.normalize(ts.obs_stats, obs), k_act)
     random = jax.random.uniform(k_rand, learned.shape, minval=-1.0, maxval=1.0)
     warm = ts.env_steps < ac.learning_starts
     action = jnp.where(warm, random, learned)

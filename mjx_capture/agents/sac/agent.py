@@ -17,7 +17,9 @@ def make_agent(cfg: SACConfig, obs_size: int, action_size: int) -> Agent:
       update=losses.make_update(cfg, nets),
       explore=losses.make_policy(nets, deterministic=False),
       act=lambda params, obs: deterministic(params, obs, None),
-      policy_params=lambda state: state.actor_params,
+      # With actor_ema, evaluation and export use the average; exploration the current actor.
+      policy_params=lambda state: state.actor_params if state.ema_actor_params is None else state.ema_actor_params,
+      behaviour_params=lambda state: state.actor_params,
       policy_meta={"agent": cfg.name, "action_size": action_size, "actor_hidden": list(cfg.actor_hidden)},
   )
 

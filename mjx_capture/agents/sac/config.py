@@ -38,6 +38,16 @@ class SACConfig(AgentConfig):
   """Target critic soft-update rate per gradient step (paper: 0.005)."""
   max_grad_norm: float = 0.0
   """Global gradient-norm clip; 0 = off (the paper and SB3 do not clip)."""
+  lr_decay_updates: int = 0
+  """0 = constant learning rates (the paper). > 0: the actor, critic and temperature learning rates
+  follow a cosine from their value down to lr_final_fraction of it over this many gradient
+  updates, then stay there (late updates refine instead of re-learning)."""
+  lr_final_fraction: float = 0.1
+  """Where the cosine decay of the learning rates ends, as a fraction of each start value."""
+  actor_ema: float = 0.0
+  """Evaluation and export act with an exponential moving average of the actor's parameters,
+  ema <- actor_ema * ema + (1 - actor_ema) * actor after every update (started at the initial
+  actor); exploration always uses the current actor. 0 = off (the paper: the actor itself)."""
 
   def __post_init__(self):
     super().__post_init__()
@@ -46,4 +56,7 @@ class SACConfig(AgentConfig):
     check(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
     check(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
     check(self.max_grad_norm >= 0, "max_grad_norm must be >= 0")
+    check(self.lr_decay_updates >= 0, f"lr_decay_updates must be >= 0, got {self.lr_decay_updates}")
+    check(0 <= self.lr_final_fraction <= 1, f"lr_final_fraction must be in [0, 1], got {self.lr_final_fraction}")
+    check(0 <= self.actor_ema < 1, f"actor_ema must be in [0, 1), got {self.actor_ema}")
     check(all(h >= 1 for h in self.actor_hidden + self.critic_hidden), "hidden sizes must be >= 1")

@@ -29,6 +29,7 @@ class SACState:
   critic_opt: Any
   alpha_opt: Any
   updates: jax.Array  # gradient steps taken
+  ema_actor_params: Any = None  # SACConfig.actor_ema's average (None when off)
 
 
 class Networks:
@@ -40,14 +41,22 @@ class Networks:
     self.critic = networks.TwinCritic(tuple(cfg.critic_hidden), cfg.critic_layer_norm)
 
 
-def _adam(lr: float, max_grad_norm: float):
+def learning_rate(cfg: SACConfig, lr: float):
+  """`lr`, or its cosine decay to lr_final_fraction * lr over lr_decay_updates updates."""
+  if cfg.lr_decay_updates == 0:
+    return lr
+  return optax.cosine_decay_schedule(lr, cfg.lr_decay_updates, alpha=cfg.lr_final_fraction)
+
+
+def _adam(lr, max_grad_norm: float):
   opt = optax.adam(lr)
   return optax.chain(optax.clip_by_global_norm(max_grad_norm), opt) if max_grad_norm > 0 else opt
 
 
 def make_optimizers(cfg: SACConfig):
-  return (_adam(cfg.actor_lr, cfg.max_grad_norm), _adam(cfg.critic_lr, cfg.max_grad_norm),
-          optax.adam(cfg.alpha_lr))
+  return (_adam(learning_rate(cfg, cfg.actor_lr), cfg.max_grad_norm),
+          _adam(learning_rate(cfg, cfg.critic_lr), cfg.max_grad_norm),
+          optax.adam(learning_rate(cfg, cfg.alpha_lr)))
 
 
 def init(cfg: SACConfig, nets: Networks, key: jax.Array) -> SACState:
@@ -60,7 +69,7 @@ def init(cfg: SACConfig, nets: Networks, key: jax.Array) -> SACState:
   actor_opt, critic_opt, alpha_opt = make_optimizers(cfg)
   return SACState(actor_params, critic_params, critic_params, log_alpha,
                   actor_opt.init(actor_params), critic_opt.init(critic_params), alpha_opt.init(log_alpha),
-                  jnp.zeros((), jnp.int32))
+                  jnp.zeros((), jnp.int32), actor_params if cfg.actor_ema > 0 else None)
 
 
 def make_losses(cfg: SACConfig, nets: Networks) -> tuple[Callable, Callable, Callable]:
@@ -121,8 +130,10 @@ def make_update(cfg: SACConfig, nets: Networks) -> Callable:
     log_alpha = optax.apply_updates(state.log_alpha, step)
 
     target = optax.incremental_update(critic_params, state.target_critic_params, cfg.tau)
+    ema = None if state.ema_actor_params is None else optax.incremental_update(
+        actor_params, state.ema_actor_params, 1.0 - cfg.actor_ema)
     new = SACState(actor_params, critic_params, target, log_alpha, actor_opt_state, critic_opt_state,
-                   alpha_opt_state, state.updates + 1)
+                   alpha_opt_state, state.updates + 1, ema)
     return new, {**critic_metrics, **actor_metrics, **alpha_metrics, "alpha": alpha}
 
   return update

@@ -1,0 +1,35 @@
+"""Clean captures (issue 15): every episode's peak touch force, and the shares of episodes that
+succeed gently (peak below CLEAN_PEAK_TOUCH_N) or without any contact."""
+
+import os
+
+import numpy as np
+import pytest
+
+from mjx_capture.training import evaluation
+
+
+def test_clean_and_no_contact_success_rates_count_the_right_episodes():
+  ep = {"success": np.array([1, 1, 1, 1, 0, 0], np.float32),
+        "mean_in_contact": np.array([0, 0.01, 0.02, 0, 0.5, 0], np.float32),
+        "peak_touch": np.array([0, 3.0, 25.0, 0, 80.0, 0], np.float32)}
+  for k in evaluation.PER_EPISODE_KEYS:
+    ep.setdefault(k, np.zeros(6, np.float32))
+  s = evaluation.summarize(ep)
+  assert s["success_rate"] == pytest.approx(4 / 6)
+  assert s["no_contact_success_rate"] == pytest.approx(2 / 6)  # episodes 0 and 3
+  assert s["clean_success_rate"] == pytest.approx(3 / 6)  # and episode 1 (3 N < 10 N)
+  assert s["peak_touch"] == pytest.approx(108 / 6)
+
+
+@pytest.mark.slow
+def test_peak_touch_is_the_largest_touch_reading_of_each_episode():
+  from mjx_capture import policy as policy_lib
+
+  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+  pol = policy_lib.load_policy(os.path.join(root, "policies", "tactile"))
+  cfg = pol.env_cfg.replace(episode_length=300)
+  per_ep, traj = evaluation.evaluate_policy(pol, cfg, 24, seed=5, record=True)[0]
+  peak = np.asarray(per_ep["peak_touch"])
+  np.testing.assert_allclose(peak, np.asarray(traj["touch"]).max(axis=0), rtol=1e-6)
+  assert (peak > 0).any() and (peak == 0).any(), "this seed's episodes must both touch and not"
