@@ -51,8 +51,9 @@ def _define_flags():
   flags.DEFINE_float("utd", None, "Updates per env transition (default: the preset's).")
   flags.DEFINE_integer("learning_starts", None, "Random-action transitions before learning.")
   flags.DEFINE_integer("buffer_size", None, "Replay capacity per seed.")
-  flags.DEFINE_list("agent_overrides", [], "Other agent config fields as name=value, e.g. "
-                    "tau=0.01,gamma=0.98.")
+  flags.DEFINE_multi_string("agent_set", [], "Another agent config field as name=JSON value, "
+                            "repeatable: --agent_set=gamma=0.995 --agent_set=critic_hidden=[512,512].")
+  flags.DEFINE_string("tag", "", "Suffix of the results rows' benchmark name (the variant's name).")
   flags.DEFINE_string("out", "runs/seeds", "Output folder (a run folder of train.py's format).")
   flags.DEFINE_bool("resume", False, "Continue the run in --out from its latest checkpoint.")
   flags.DEFINE_integer("checkpoint_every", None, "Env steps per seed between checkpoints (default: the preset's).")
@@ -92,7 +93,8 @@ def _parse_overrides(items):
   out = {}
   for item in items:
     k, _, v = item.partition("=")
-    out[k] = json.loads(v) if v not in ("true", "false") else v == "true"
+    value = json.loads(v) if v not in ("true", "false") else v == "true"
+    out[k] = tuple(value) if isinstance(value, list) else value
   return out
 
 
@@ -133,7 +135,7 @@ def main(_):
                heldout_episodes=FLAGS.final_episodes)
   if FLAGS.checkpoint_every is not None:
     train["checkpoint_every"] = FLAGS.checkpoint_every
-  agent = _parse_overrides(FLAGS.agent_overrides)
+  agent = _parse_overrides(FLAGS.agent_set)
   agent.update({k: getattr(FLAGS, k) for k in ("batch_size", "utd", "learning_starts", "buffer_size")
               if getattr(FLAGS, k) is not None})
   cfg = preset(FLAGS.preset, env={"tactile": FLAGS.tactile}, agent=agent, train=train)
@@ -151,7 +153,8 @@ def main(_):
       else f"{s['threshold_wall_s']:.0f} s / {s['threshold_env_steps']:,} steps" for s in final["seeds"]), flush=True)
   if FLAGS.results:
     agent = "tactile" if FLAGS.tactile else "no_tactile"
-    common.append_rows(result_rows(FLAGS.out, f"learning/{FLAGS.preset}_preset/{agent}",
+    name = f"learning/{FLAGS.preset}_preset/{agent}" + (f"/{FLAGS.tag}" if FLAGS.tag else "")
+    common.append_rows(result_rows(FLAGS.out, name,
                                    cfg.train.num_envs), FLAGS.results)
 
 
