@@ -299,6 +299,11 @@ class RunConfig:
     check(n % g == 0, f"num_envs ({n}) must be a multiple of replay_groups ({g})")
     check(self.agent.buffer_size // g >= n // g,
            f"buffer_size ({self.agent.buffer_size}) must hold at least one iteration ({n} transitions)")
+    k = self.agent.n_step
+    check(k == 1 or self.agent.learning_starts >= k * n,
+          f"n_step ({k}) needs learning_starts >= n_step x num_envs ({k * n}): a window must be filled")
+    check(k == 1 or self.agent.buffer_size // g > k * (n // g),
+          f"buffer_size ({self.agent.buffer_size}) must hold more than n_step ({k}) iterations")
 
   def to_dict(self) -> dict:
     """JSON-able; the agent section carries its agent's `name` first."""

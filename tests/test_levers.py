@@ -74,3 +74,72 @@ def test_lever_fields_are_validated_and_default_to_the_paper():
     SACConfig(lr_final_fraction=1.5)
   with pytest.raises(ConfigError, match="lr_decay_updates"):
     SACConfig(lr_decay_updates=-1)
+
+
+@pytest.mark.parametrize("groups", [1, 2])
+def test_nstep_sample_matches_a_numpy_reference_across_episode_ends_and_wraparound(groups):
+  """sample_nstep against n-step returns computed in NumPy from the raw per-env streams: the
+  window stops at an episode's end (truncation bootstraps from the true final observation,
+  termination does not bootstrap), masks propagate, and the ring's wrap-around is followed."""
+  from mjx_capture.agents import replay
+
+  envs, iters, steps, gamma = 4, 23, 3, 0.9
+  per_group = envs // groups
+  cap = groups * (7 * per_group + 1)  # wraps, and not a whole number of iterations per group
+  rng = np.random.default_rng(0)
+  reward = rng.normal(size=(iters, envs)).astype(np.float32)
+  last = (rng.random((iters, envs)) < 0.25).astype(np.float32)
+  terminal = last * (rng.random((iters, envs)) < 0.5)  # some ends are terminations
+  mask = (rng.random((iters, envs)) > 0.1).astype(np.float32)
+  buf = replay.zeros(cap, 2, 1, episode_ends=True)
+  for t in range(iters):
+    obs = np.stack([np.full(envs, t), np.arange(envs)], 1).astype(np.float32)
+    batch = replay.Transition(obs, np.zeros((envs, 1), np.float32), reward[t], obs + 0.5, 1.0 - terminal[t],
+                              mask[t], last[t])
+    buf = replay.add(buf, batch, groups)
+  got = replay.sample_nstep(buf, jax.random.PRNGKey(1), 256, groups, steps, per_group, gamma)
+  seen = set()
+  for i in range(256):
+    t, e = (int(round(v)) for v in np.asarray(got.obs[i]))
+    seen.add(t)
+    assert t + steps - 1 <= iters - 1, "a window ran past the newest transition"
+    assert t >= iters - -(-(cap // groups) // per_group), "sampled a transition the ring overwrote"
+    ret, k, m = 0.0, 0, 1.0
+    while True:  # the reference: walk env e's stream from t
+      ret += gamma ** k * reward[t + k, e]
+      m = min(m, mask[t + k, e])
+      if last[t + k, e] or k == steps - 1:
+        break
+      k += 1
+    np.testing.assert_allclose(float(got.reward[i]), ret, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(got.next_obs[i]), [t + k + 0.5, e + 0.5])
+    np.testing.assert_allclose(float(got.discount[i]), gamma ** k * (1.0 - terminal[t + k, e]), rtol=1e-6)
+    assert float(got.mask[i]) == m
+  assert len(seen) >= 5  # the draw spans the buffer
+
+
+def test_nstep_one_equals_plain_sampling_and_the_config_guards_the_window():
+  from mjx_capture.agents import replay
+
+  with pytest.raises(ConfigError, match="n_step .* learning_starts"):
+    preset("gpu", agent={"n_step": 5, "learning_starts": 100})
+  assert preset("gpu", agent={"n_step": 3}).agent.n_step == 3
+  # The paper's one-step sampling keeps no episode ends and draws as before.
+  assert replay.zeros(10, 2, 1).data.last is None
+
+
+@pytest.mark.slow
+def test_nstep_trains_through_the_trainer():
+  """n_step = 3 in the real trainer: the buffer keeps episode ends, updates run, losses are finite."""
+  from mjx_capture.task.env import CaptureEnv
+  from mjx_capture.training.trainer import Trainer
+
+  cfg = preset("cpu", env={"tactile": True, "episode_length": 30, "reward": {"success_steps": 10}},
+               agent={"learning_starts": 48, "batch_size": 32, "buffer_size": 1000, "n_step": 3,
+                      "actor_hidden": (32, 32), "critic_hidden": (32, 32), "utd": 0.5},
+               train={"num_envs": 4, "iters_per_chunk": 40, "total_steps": 400})
+  tr = Trainer(cfg, CaptureEnv(cfg.env))
+  ts = tr.init()
+  ts, m = tr.train_chunk(ts)
+  assert ts.buffer.data.last is not None and float(ts.buffer.data.last.sum()) >= 4  # 160 steps: ends
+  assert int(ts.agent.updates) > 0 and np.isfinite(float(m["critic_loss"]))

@@ -30,6 +30,12 @@ class AgentConfig:
   learning_starts: int = 10_000
   """Transitions collected with uniform random actions before learning starts (SB3: 100 for
   one env; a batched collector fills far faster, so we warm the buffer more)."""
+  gamma: float = 0.99
+  """Discount factor (paper: 0.99); n-step returns discount by it too."""
+  n_step: int = 1
+  """Transitions summed into each replayed return: 1 = one-step TD (the paper); n > 1 replays
+  sum_{k<n} gamma^k r_k and bootstraps gamma^n V from the n-th next observation, the window
+  cut exactly at the end of an episode (agents/replay.py sample_nstep)."""
   obs_norm: bool = False
   """Normalise observations by running mean/std (not in the paper)."""
   replay_groups: int = 1
@@ -46,6 +52,8 @@ class AgentConfig:
           f"buffer_size ({self.buffer_size}) must be >= batch_size ({self.batch_size})")
     check(self.utd > 0, f"utd must be > 0, got {self.utd}")
     check(self.learning_starts >= 0, "learning_starts must be >= 0")
+    check(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
+    check(isinstance(self.n_step, int) and self.n_step >= 1, f"n_step must be an integer >= 1, got {self.n_step!r}")
     check(self.replay_groups >= 1, f"replay_groups must be >= 1, got {self.replay_groups}")
     check(self.batch_size % self.replay_groups == 0,
           f"batch_size ({self.batch_size}) must be a multiple of replay_groups ({self.replay_groups})")

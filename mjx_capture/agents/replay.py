@@ -23,6 +23,7 @@ class Transition:
   next_obs: jax.Array  # the true next observation, also at truncation (never a reset obs)
   discount: jax.Array  # 0 at a true terminal, 1 otherwise (truncation bootstraps)
   mask: jax.Array  # 0 for transitions to ignore (a step discarded for bad numerics)
+  last: jax.Array = None  # 1 where the episode ended here (kept only for n-step returns)
 
 
 @flax.struct.dataclass
@@ -32,13 +33,13 @@ class ReplayState:
   size: jax.Array  # filled entries per group (<= capacity / groups)
 
 
-def zeros(capacity: int, obs_size: int, action_size: int) -> ReplayState:
-  """The empty buffer (traceable: used inside a sharded init)."""
+def zeros(capacity: int, obs_size: int, action_size: int, episode_ends: bool = False) -> ReplayState:
+  """The empty buffer (traceable: used inside a sharded init); `episode_ends` keeps `last`."""
 
   def z(*shape):
     return jnp.zeros((capacity, *shape), jnp.float32)
 
-  data = Transition(z(obs_size), z(action_size), z(), z(obs_size), z(), z())
+  data = Transition(z(obs_size), z(action_size), z(), z(obs_size), z(), z(), z() if episode_ends else None)
   return ReplayState(data, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32))
 
 
@@ -78,3 +79,40 @@ def sample(state: ReplayState, key: jax.Array, batch_size: int, groups: int = 1)
     return rows.reshape(batch_size, *buf.shape[1:])
 
   return jax.tree.map(take, state.data)
+
+
+def sample_nstep(state: ReplayState, key: jax.Array, batch_size: int, groups: int, steps: int,
+                 rows_per_add: int, gamma: float) -> Transition:
+  """Uniform sample of n-step transitions (`steps` = n), batch_size / groups from each group.
+
+  The buffer must hold `last` and be filled by `add` with `rows_per_add` rows per group each
+  time (one per env), so an env's next transition sits rows_per_add rows further on. A start is
+  drawn among the filled entries that have n - 1 successors; the window stops at the first
+  transition whose episode ended (truncation or termination), so with m transitions used:
+  reward = sum_{k<m} gamma^k r_k, next_obs = the m-th transition's next_obs (the true final
+  observation at a truncation), and discount = gamma^(m-1) d_(m-1), so that the one-step target
+  r + gamma * discount * V(next_obs) is the n-step target. mask: 0 if any used transition's is."""
+  cap, per = capacity(state) // groups, batch_size // groups
+  span = (steps - 1) * rows_per_add
+  newest = state.ptr - 1 - span  # the newest start whose n - 1 successors are written
+  age = jax.random.randint(key, (groups, per), 0, jnp.maximum(state.size - span, 1))
+  idx = (newest - age)[..., None] + rows_per_add * jnp.arange(steps)  # (groups, per, steps)
+  idx = idx % cap
+
+  def take(buf):
+    buf_g = buf.reshape(groups, cap, *buf.shape[1:])
+    return jax.vmap(lambda b, i: b[i])(buf_g, idx)  # (groups, per, steps, ...)
+
+  w = jax.tree.map(take, state.data)
+  ended_before = jnp.concatenate([jnp.zeros_like(w.last[..., :1]), w.last[..., :-1]], axis=-1)
+  alive = jnp.cumprod(1.0 - ended_before, axis=-1)  # transition k is in the window
+  used = jnp.sum(alive, axis=-1).astype(jnp.int32)  # m, 1..steps
+  end = (used - 1)[..., None]
+  at_end = lambda x: jnp.take_along_axis(x, end.reshape(end.shape + (1,) * (x.ndim - 3)), axis=2)[:, :, 0]
+  out = Transition(
+      obs=w.obs[:, :, 0], action=w.action[:, :, 0],
+      reward=jnp.sum(alive * gamma ** jnp.arange(steps) * w.reward, axis=-1),
+      next_obs=at_end(w.next_obs),
+      discount=gamma ** (used - 1).astype(jnp.float32) * at_end(w.discount),
+      mask=jnp.min(jnp.where(alive > 0, w.mask, 1.0), axis=-1))
+  return jax.tree.map(lambda x: x.reshape(batch_size, *x.shape[2:]), out)

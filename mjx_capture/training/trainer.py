@@ -78,14 +78,20 @@ def seed_keys(seed: int, seeds: int) -> jax.Array:
 
 
 def update_loop(agent, agent_state, buffer: replay.ReplayState, key: jax.Array, n: int, batch_size: int,
-                groups: int = 1, normalize=lambda obs: obs, shard_batch=lambda x: x, unroll: int = 1):
+                groups: int = 1, normalize=lambda obs: obs, shard_batch=lambda x: x, unroll: int = 1,
+                n_step: int = 1, rows_per_add: int = 0, gamma: float = 0.99):
   """`n` gradient steps on minibatches drawn uniformly from `buffer`: (agent state, mean metrics).
 
   All n minibatches are drawn and normalised at once (one gather, as brax does), with the key of
   update i being split(key, n)[i], as if each were drawn inside the loop; the loop is a lax.scan
-  unrolled by `unroll` (TrainConfig.update_unroll)."""
+  unrolled by `unroll` (TrainConfig.update_unroll). With n_step > 1 the minibatches are n-step
+  transitions (replay.sample_nstep; `rows_per_add` = envs per replay group)."""
   keys = jax.random.split(key, n)
-  batches = jax.vmap(lambda k: shard_batch(replay.sample(buffer, k, batch_size, groups)))(keys)
+  if n_step == 1:
+    draw = lambda k: replay.sample(buffer, k, batch_size, groups)
+  else:
+    draw = lambda k: replay.sample_nstep(buffer, k, batch_size, groups, n_step, rows_per_add, gamma)
+  batches = jax.vmap(lambda k: shard_batch(draw(k)))(keys)
   batches = batches.replace(obs=normalize(batches.obs), next_obs=normalize(batches.next_obs))
 
   def one(s, xs):
@@ -148,7 +154,8 @@ class Trainer:
     return TrainerState(
         agent=self.agent.init(k_agent),
         env_state=self._reset_envs(keys),
-        buffer=replay.zeros(self.cfg.agent.buffer_size, self.env.observation_size, self.env.action_size),
+        buffer=replay.zeros(self.cfg.agent.buffer_size, self.env.observation_size, self.env.action_size,
+                            episode_ends=self.cfg.agent.n_step > 1),
         obs_stats=normalization.init(self.env.observation_size),
         key=k_run,
         env_steps=jnp.zeros((), jnp.int32),
@@ -173,7 +180,8 @@ class Trainer:
     trans = replay.Transition(
         obs=obs, action=action, reward=env_state.reward, next_obs=info["final_obs"],
         discount=1.0 - info["terminated"],
-        mask=1.0 - env_state.metrics.get("nan_reset", jnp.zeros(n)))
+        mask=1.0 - env_state.metrics.get("nan_reset", jnp.zeros(n)),
+        last=env_state.done if ac.n_step > 1 else None)
     buffer = replay.add(ts.buffer, trans, ac.replay_groups)
     stats = normalization.update(ts.obs_stats, obs) if ac.obs_norm else ts.obs_stats
     env_steps = ts.env_steps + n
@@ -181,7 +189,7 @@ class Trainer:
     def do_updates(agent_state):
       s, m = update_loop(self.agent, agent_state, buffer, k_upd, self.updates_per_iter, ac.batch_size,
                          ac.replay_groups, lambda o: self.normalize(stats, o), self.shard_batch,
-                         self.cfg.train.update_unroll)
+                         self.cfg.train.update_unroll, ac.n_step, n // ac.replay_groups, ac.gamma)
       return s, m, jnp.ones(())
 
     def skip(agent_state):

@@ -32,8 +32,6 @@ class SACConfig(AgentConfig):
   """Initial entropy temperature (SB3's 'auto' starts at 1.0)."""
   target_entropy: float = -6.0
   """Entropy target of automatic tuning; -|A| = -6 is SB3's default, the reference's value."""
-  gamma: float = 0.99
-  """Discount factor (paper: 0.99)."""
   tau: float = 0.005
   """Target critic soft-update rate per gradient step (paper: 0.005)."""
   max_grad_norm: float = 0.0
@@ -53,7 +51,6 @@ class SACConfig(AgentConfig):
     super().__post_init__()
     for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha"):
       check(getattr(self, name) > 0, f"{name} must be > 0, got {getattr(self, name)}")
-    check(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
     check(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
     check(self.max_grad_norm >= 0, "max_grad_norm must be >= 0")
     check(self.lr_decay_updates >= 0, f"lr_decay_updates must be >= 0, got {self.lr_decay_updates}")
