@@ -33,3 +33,42 @@ def test_peak_touch_is_the_largest_touch_reading_of_each_episode():
   peak = np.asarray(per_ep["peak_touch"])
   np.testing.assert_allclose(peak, np.asarray(traj["touch"]).max(axis=0), rtol=1e-6)
   assert (peak > 0).any() and (peak == 0).any(), "this seed's episodes must both touch and not"
+  touch = np.asarray(traj["touch"])
+  np.testing.assert_allclose(np.asarray(per_ep["touch_impulse"]), touch.sum(axis=0) * cfg.control_dt, rtol=1e-4)
+  dv = np.asarray(per_ep["target_dv"])
+  # In zero g only contact changes the target's drift: untouched targets keep it (to float error).
+  assert np.all(dv[peak == 0] < 1e-5), dv[peak == 0].max()
+  assert np.all(dv[peak > 1.0] > 1e-4)
+
+
+def test_scale_touch_changes_only_the_touch_entry():
+  import jax.numpy as jnp
+
+  from mjx_capture.task import observation
+
+  for mode in ("paper", "rot6d"):
+    n = observation.size(mode, True)
+    obs = jnp.arange(2 * n, dtype=jnp.float32).reshape(2, n) + 1.0
+    got = np.asarray(evaluation.scale_touch(obs, 10.0, mode))
+    want = np.asarray(obs).copy()
+    want[:, n - 1] *= 10.0  # the layout's last entry is the touch force
+    np.testing.assert_array_equal(got, want)
+    assert np.all(np.asarray(evaluation.scale_touch(obs, 0.0, mode))[:, -1] == 0)
+
+
+@pytest.mark.slow
+def test_eval_touch_scale_flag_reports_it_and_refuses_a_blind_policy():
+  import json
+  import subprocess
+  import sys
+
+  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+  run = lambda *a: subprocess.run([sys.executable, os.path.join(root, "eval.py"), *a], capture_output=True,
+                                  text=True, timeout=600, cwd=root)
+  r = run("--policy=policies/tactile", "--episodes=8", "--touch_scale=0", "--json")
+  assert r.returncode == 0, r.stderr[-2000:]
+  s = json.loads(r.stdout.strip().splitlines()[-1])
+  assert s["touch_scale"] == 0 and {"clean_success_rate", "no_contact_success_rate", "peak_touch",
+                                    "touch_impulse", "target_dv"} <= set(s)
+  r = run("--policy=policies/no_tactile", "--episodes=8", "--touch_scale=0")
+  assert r.returncode == 2 and "touch_scale needs a tactile policy" in r.stderr and "Traceback" not in r.stderr

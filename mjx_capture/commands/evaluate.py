@@ -46,6 +46,8 @@ def define_flags() -> None:
   flags.DEFINE_float("target_speed_scale", 1.0, "Scale the target's start linear speed range (OOD: 2).")
   flags.DEFINE_float("target_spin_deg", None, "Target start spin up to this rate, deg/s (OOD: 5).")
   flags.DEFINE_list("target_mass_range", None, "Target mass range lo,hi in kg (OOD: 1,10 or 100,1000).")
+  flags.DEFINE_float("touch_scale", 1.0, "Multiply the touch reading a tactile policy sees (0: blind to touch, "
+                     "10: ten times as sensitive); the physics is unchanged. Does the policy use touch?")
   flags.DEFINE_float("obs_noise_scale", 1.0, "Scale the observation noise on target position/velocity.")
 
 
@@ -96,14 +98,15 @@ def main() -> int:
                      f"--tactile={FLAGS.tactile} asks for a {want} one")
   env_cfg = eval_env_config(policy.env_cfg)
   record = bool(FLAGS.video) or FLAGS.failures
-  per_ep, env = evaluation.evaluate_policy(policy, env_cfg, FLAGS.episodes, FLAGS.seed, record=record)
+  per_ep, env = evaluation.evaluate_policy(policy, env_cfg, FLAGS.episodes, FLAGS.seed, record=record,
+                                           touch_scale=FLAGS.touch_scale)
   traj = None
   if record:
     per_ep, traj = per_ep
   s = evaluation.summarize(per_ep)
   s.update(policy=path, tactile=policy.meta["tactile"], seed=FLAGS.seed,
            target_speed_scale=FLAGS.target_speed_scale, obs_noise_scale=FLAGS.obs_noise_scale,
-           target_spin_deg=math.degrees(env_cfg.randomization.target_ang_vel_max),
+           touch_scale=FLAGS.touch_scale, target_spin_deg=math.degrees(env_cfg.randomization.target_ang_vel_max),
            target_mass_range=list(env_cfg.randomization.target_mass_range))
   if FLAGS.failures:
     import jax
@@ -128,6 +131,10 @@ def main() -> int:
     print(f"clean captures    {s['clean_success_rate']:.3f} succeed with peak touch < "
           f"{evaluation.CLEAN_PEAK_TOUCH_N:g} N; {s['no_contact_success_rate']:.3f} without any contact")
     print(f"peak touch        {s['peak_touch']:.2f} N (mean over episodes of each one's largest summed force)")
+    print(f"contact impulse   {s['touch_impulse']:.3f} N s per episode (mean); contact changed the target's "
+          f"drift by {s['target_dv'] * 1000:.1f} mm/s (mean)")
+    if FLAGS.touch_scale != 1.0:
+      print(f"touch scale       the policy saw touch x{FLAGS.touch_scale:g}")
     print(f"first success     step {s['first_success_step']:.1f} (mean over successful episodes)")
     print(f"longest streak    {s['longest_streak']:.1f} steps (mean)")
     terms = reward_terms.NAMES + ("total",)

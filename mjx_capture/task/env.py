@@ -29,7 +29,8 @@ ACTION_SIZE = 6  # translation (3) and rotation vector (3) of the gripper, body 
 # Per-step quantities copied to `metrics` (floats), so that wrappers and loggers see them all.
 # Per-episode running sums (info['sums']): divide by the step count for episode means.
 SUM_KEYS = rewards.TERMS + ("total", "in_contact", "enclosed", "touch")
-METRIC_KEYS = rewards.TERMS + ("total", "distance_m", "angle_rad", "touch", "peak_touch", "in_contact",
+METRIC_KEYS = rewards.TERMS + ("total", "distance_m", "angle_rad", "touch", "peak_touch", "touch_impulse",
+                               "target_dv", "in_contact",
                                "enclosed", "success", "streak", "longest_streak",
                                "first_success_step", "nan_reset")
 # What a finished episode reports (AutoReset's info['episode']), and over which episodes each is
@@ -38,7 +39,7 @@ METRIC_KEYS = rewards.TERMS + ("total", "distance_m", "angle_rad", "touch", "pea
 EPISODE_METRICS: dict[str, str | None] = {
     "success": None, "first_success_step": "success", "longest_streak": None, "mean_total": None,
     **{f"mean_{t}": None for t in rewards.TERMS}, "mean_in_contact": None, "mean_touch": None,
-    "peak_touch": None,
+    "peak_touch": None, "touch_impulse": None, "target_dv": None,
 }
 
 
@@ -159,6 +160,7 @@ class CaptureEnv(Env):
         "gripper_linvel": zero3,
         "gripper_angvel": zero3,
         "streak": streak,
+        "target_linvel0": p.target_linvel,  # the drift that only contact can change (zero g)
         "sums": {k: jnp.zeros(()) for k in SUM_KEYS},
         "truncation": jnp.zeros(()),
         "terminated": jnp.zeros(()),
@@ -193,7 +195,7 @@ class CaptureEnv(Env):
     g_ang = geometry.quat_angvel(g_quat0, g_quat, cfg.control_dt)
     touch = data.sensordata[ids.total_touch_adr]
     contact = self.in_contact(data)
-    t_pos, t_quat, _, _ = self.target_state(data)
+    t_pos, t_quat, t_vel, _ = self.target_state(data)
     named = rewards.terms(self.reward_geometry, g_pos, g_quat, t_pos, t_quat, contact)
     reward = jnp.where(bad, 0.0, rewards.total(named, cfg.reward.term_scales))
 
@@ -208,6 +210,10 @@ class CaptureEnv(Env):
     metrics.update({t: named[t] for t in rewards.TERMS + ("distance_m", "angle_rad")})
     metrics.update(
         total=reward, touch=touch, peak_touch=jnp.maximum(state.metrics["peak_touch"], touch),
+        # Gentleness: the impulse of the summed normal force so far (N s), and how far contact
+        # has changed the target's drift (m/s; nothing else acts on it in zero g).
+        touch_impulse=state.metrics["touch_impulse"] + touch * cfg.control_dt,
+        target_dv=jnp.linalg.norm(t_vel - state.info["target_linvel0"]),
         in_contact=contact.astype(jnp.float32),
         enclosed=named["surrounding"], success=streak.success.astype(jnp.float32),
         streak=streak.current.astype(jnp.float32),

@@ -50,10 +50,13 @@ def run_episodes(env: CaptureEnv, act: Callable, key: jax.Array, num_episodes: i
 
 
 def evaluate_policy(policy, env_cfg, episodes: int, seed: int, record: bool = False,
-                    env: Optional[CaptureEnv] = None):
+                    env: Optional[CaptureEnv] = None, touch_scale: float = 1.0):
   """Plays `episodes` randomised episodes of an exported policy (policy.LoadedPolicy); returns
-  per-episode metrics (and trajectories with `record`) and the env."""
+  per-episode metrics (and trajectories with `record`) and the env. `touch_scale` multiplies the
+  touch reading the policy sees (0 = a tactile policy blind to touch; the env is unchanged)."""
   env = env or CaptureEnv(env_cfg)
+  if touch_scale != 1.0 and not env.cfg.tactile:
+    raise ValueError("touch_scale needs a tactile policy: this one observes no touch")
   if env.observation_size != policy.meta["obs_size"]:
     raise ValueError(f"policy expects {policy.meta['obs_size']}-D observations, env gives "
                      f"{env.observation_size}-D")
@@ -62,8 +65,17 @@ def evaluate_policy(policy, env_cfg, episodes: int, seed: int, record: bool = Fa
   if saved is not None and [list(x) for x in saved] != layout:
     raise ValueError("the policy was trained on another observation layout than this env's "
                      f"(policy: {[x[0] for x in saved]}; env: {[x[0] for x in layout]})")
-  run = jax.jit(lambda k: run_episodes(env, policy.act, k, episodes, record))
+  act = policy.act
+  if touch_scale != 1.0:
+    act = lambda obs: policy.act(scale_touch(obs, touch_scale, env.cfg.obs_mode))
+  run = jax.jit(lambda k: run_episodes(env, act, k, episodes, record))
   return jax.device_get(run(jax.random.PRNGKey(seed))), env
+
+
+def scale_touch(obs, scale: float, obs_mode: str):
+  """A tactile observation batch with its touch entry multiplied by `scale`."""
+  touch = next(e for e in observation.layout(obs_mode, True) if e.name == "touch")
+  return obs.at[..., touch.start:touch.stop].multiply(scale)
 
 
 def wilson_interval(successes: float, n: int, z: float = 1.959964) -> tuple[float, float]:
