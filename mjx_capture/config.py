@@ -56,6 +56,22 @@ class RandomizationConfig:
   """Uniform noise in [-n, n] per axis on the observed target linear and angular velocity."""
   action_noise: float = 0.1
   """Each action component is scaled by (1 + u), u ~ U(-n, n): the paper's "up to 10%"."""
+  obs_target_pos_bias: float = 0.0
+  """Sensing regime (issue 16): a per-episode offset, uniform in [-b, b] per axis, m, added to the
+  observed target position for the whole episode (a biased pose estimate). 0 = off."""
+  obs_target_rot_noise: float = 0.0
+  """Sensing regime: the observed target orientation is turned by a rotation vector uniform in
+  [-n, n] per axis, rad, drawn every step (0.035-0.087 = 2-5 deg). 0 = off (exact, the paper)."""
+  obs_target_delay_steps: int = 0
+  """Sensing regime: the target's observed state (pose, velocity, and the closest-point vector
+  computed from them) is this many control steps old (12-48 = 50-200 ms at 240 Hz); the
+  gripper's own state and touch are not delayed. 0 = off."""
+  obs_target_hold_steps: int = 1
+  """Sensing regime: sample-and-hold, the target's observed state is refreshed every this many
+  control steps (24 = 10 Hz at 240 Hz) and held between. 1 = every step."""
+  observe_target_velocity: bool = True
+  """False: the target's linear and angular velocity entries (and the relative ones' target part)
+  are observed as 0, the layout unchanged (a sensor without velocity). True = the paper."""
 
   def __post_init__(self):
     check(len(self.target_pos_center) == 3, "target_pos_center must have 3 values")
@@ -72,6 +88,12 @@ class RandomizationConfig:
     check_nonneg("obs_target_pos_noise", self.obs_target_pos_noise)
     check_nonneg("obs_target_vel_noise", self.obs_target_vel_noise)
     check(0 <= self.action_noise < 1, f"action_noise must be in [0, 1), got {self.action_noise}")
+    check_nonneg("obs_target_pos_bias", self.obs_target_pos_bias)
+    check_nonneg("obs_target_rot_noise", self.obs_target_rot_noise)
+    check(isinstance(self.obs_target_delay_steps, int) and 0 <= self.obs_target_delay_steps <= 1000,
+          f"obs_target_delay_steps must be an integer in [0, 1000], got {self.obs_target_delay_steps!r}")
+    check(isinstance(self.obs_target_hold_steps, int) and self.obs_target_hold_steps >= 1,
+          f"obs_target_hold_steps must be an integer >= 1, got {self.obs_target_hold_steps!r}")
 
 
 @dataclasses.dataclass(frozen=True)

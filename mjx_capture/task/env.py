@@ -111,15 +111,46 @@ class CaptureEnv(Env):
     ids = self.scene.ids
     return contacts.between(data, ids.gripper_geoms, ids.target_geom, self.cfg.reward.contact_penetration)
 
-  def _observe(self, key, gripper_pos, gripper_quat, gripper_linvel, gripper_angvel, data,
-               touch) -> jax.Array:
+  def _target_estimate(self, key, data, bias) -> jax.Array:
+    """The target's state as the sensor reports it now, (13,) = pos, quat, linvel, angvel."""
     rc = self.cfg.randomization
     t_pos, t_quat, t_lin, t_ang = self.target_state(data)
     k1, k2, k3 = jax.random.split(key, 3)
-    t_pos = t_pos + jax.random.uniform(k1, (3,), minval=-1) * rc.obs_target_pos_noise
+    t_pos = t_pos + jax.random.uniform(k1, (3,), minval=-1) * rc.obs_target_pos_noise + bias
     t_lin = t_lin + jax.random.uniform(k2, (3,), minval=-1) * rc.obs_target_vel_noise
     t_ang = t_ang + jax.random.uniform(k3, (3,), minval=-1) * rc.obs_target_vel_noise
+    if rc.obs_target_rot_noise > 0:  # static: the default draws exactly what it always drew
+      turn = jax.random.uniform(jax.random.fold_in(key, 3), (3,), minval=-1) * rc.obs_target_rot_noise
+      t_quat = geometry.quat_mul(t_quat, geometry.quat_from_rotvec(turn))
+    if not rc.observe_target_velocity:
+      t_lin, t_ang = jnp.zeros(3), jnp.zeros(3)
+    return jnp.concatenate([t_pos, t_quat, t_lin, t_ang])
+
+  def _sensing_memory(self, estimate) -> dict:
+    """What the delay and sample-and-hold keep at reset (info['sensing']); empty when both off."""
+    rc, out = self.cfg.randomization, {}
+    if rc.obs_target_delay_steps > 0:
+      out["history"] = jnp.tile(estimate, (rc.obs_target_delay_steps + 1, 1))  # oldest first
+    if rc.obs_target_hold_steps > 1:
+      out["held"] = estimate
+    return out
+
+  def _sensed(self, estimate, memory: dict, step) -> tuple[jax.Array, dict]:
+    """(the target state the policy sees at `step`, the updated memory): delayed, then held."""
+    rc, memory = self.cfg.randomization, dict(memory)
+    seen = estimate
+    if rc.obs_target_delay_steps > 0:
+      memory["history"] = jnp.concatenate([memory["history"][1:], estimate[None]])
+      seen = memory["history"][0]
+    if rc.obs_target_hold_steps > 1:
+      memory["held"] = jnp.where(step % rc.obs_target_hold_steps == 0, seen, memory["held"])
+      seen = memory["held"]
+    return seen, memory
+
+  def _observe(self, gripper_pos, gripper_quat, gripper_linvel, gripper_angvel, target, touch) -> jax.Array:
+    t_pos, t_quat, t_lin, t_ang = target[:3], target[3:7], target[7:10], target[10:13]
     palm = gripper_pos + geometry.quat_to_mat(gripper_quat) @ jnp.asarray(self.scene.palm_front_pos)
+    # From the (estimated) target pose: the policy never sees the true box.
     closest = geometry.closest_point_on_box(palm, t_pos, geometry.quat_to_mat(t_quat),
                                             jnp.asarray(self.scene.target_half_size)) - palm
     return observation.build(
@@ -146,7 +177,12 @@ class CaptureEnv(Env):
         mocap_pos=self._template.mocap_pos.at[ids.mocap].set(g_pos),
         mocap_quat=self._template.mocap_quat.at[ids.mocap].set(p.gripper_quat))
     zero3 = jnp.zeros(3)
-    obs = self._observe(k_obs, g_pos, p.gripper_quat, zero3, zero3, data, jnp.zeros(()))
+    rc = self.cfg.randomization
+    bias = (jax.random.uniform(jax.random.fold_in(k_params, 1), (3,), minval=-1) * rc.obs_target_pos_bias
+            if rc.obs_target_pos_bias > 0 else zero3)
+    estimate = self._target_estimate(k_obs, data, bias)
+    sensing = self._sensing_memory(estimate)
+    obs = self._observe(g_pos, p.gripper_quat, zero3, zero3, estimate, jnp.zeros(()))
     named = rewards.terms(self.reward_geometry, g_pos, p.gripper_quat, p.target_pos, p.target_quat,
                           jnp.zeros((), bool))
     streak = rewards.streak_init()
@@ -161,6 +197,8 @@ class CaptureEnv(Env):
         "gripper_angvel": zero3,
         "streak": streak,
         "target_linvel0": p.target_linvel,  # the drift that only contact can change (zero g)
+        "obs_bias": bias,  # this episode's target-position bias (sensing regime)
+        "sensing": sensing,  # delayed / held target observations (sensing regimes)
         "sums": {k: jnp.zeros(()) for k in SUM_KEYS},
         "truncation": jnp.zeros(()),
         "terminated": jnp.zeros(()),
@@ -203,7 +241,9 @@ class CaptureEnv(Env):
     streak = rewards.streak_update(state.info["streak"], reward, step,
                                    cfg.reward.success_threshold, cfg.reward.success_steps)
     truncated = (step >= cfg.episode_length) | bad
-    obs = self._observe(k_obs, g_pos, g_quat, g_lin, g_ang, data, touch)
+    estimate = self._target_estimate(k_obs, data, state.info["obs_bias"])
+    seen, sensing = self._sensed(estimate, state.info["sensing"], step)
+    obs = self._observe(g_pos, g_quat, g_lin, g_ang, seen, touch)
 
     # Start from the incoming metrics so keys added by wrappers (brax's EpisodeWrapper) persist.
     metrics = dict(state.metrics)
@@ -221,7 +261,7 @@ class CaptureEnv(Env):
         first_success_step=streak.first_success_step.astype(jnp.float32),
         nan_reset=bad.astype(jnp.float32))
     sums = {k: state.info["sums"][k] + metrics[k] for k in SUM_KEYS}
-    info = dict(state.info, rng=rng, step=step, sums=sums, gripper_linvel=g_lin, gripper_angvel=g_ang,
+    info = dict(state.info, rng=rng, step=step, sums=sums, sensing=sensing, gripper_linvel=g_lin, gripper_angvel=g_ang,
                 streak=streak, truncation=truncated.astype(jnp.float32),
                 terminated=jnp.zeros(()))
     return state.replace(pipeline_state=data, obs=obs, reward=reward,
