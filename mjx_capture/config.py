@@ -270,6 +270,10 @@ class TrainConfig:
   heldout_episodes: int = 0
   """At the end, score every seed's best and last policy on this many episodes drawn with a key
   that neither training nor the periodic (selecting) evaluations use, into final.json; 0 = off."""
+  blind_touch_seeds: int = 0
+  """The last this-many seeds of the program see their touch input as 0, in training, in every
+  evaluation and in their exported policies (issue 16's blind arm: the tactile agent's network
+  without the one input, in the same program as the tactile arm). Needs a tactile env."""
   update_unroll: int = 1
   """Gradient updates of one iteration unrolled in the compiled loop over them (lax.scan's
   `unroll`): fewer loop trips, each a device-side branch, for a longer compile; same numbers."""
@@ -289,6 +293,8 @@ class TrainConfig:
     check(self.time_limit_s >= 0, "time_limit_s must be >= 0")
     check(self.devices >= 1, f"devices must be >= 1, got {self.devices}")
     check(self.update_unroll >= 1, f"update_unroll must be >= 1, got {self.update_unroll}")
+    check(0 <= self.blind_touch_seeds <= self.seeds,
+          f"blind_touch_seeds must be in [0, seeds={self.seeds}], got {self.blind_touch_seeds}")
     check(self.seeds >= 1, f"seeds must be >= 1, got {self.seeds}")
     check(self.heldout_episodes >= 0, "heldout_episodes must be >= 0")
     check(self.seeds == 1 or self.devices == 1,
@@ -321,6 +327,8 @@ class RunConfig:
     check(n % g == 0, f"num_envs ({n}) must be a multiple of replay_groups ({g})")
     check(self.agent.buffer_size // g >= n // g,
            f"buffer_size ({self.agent.buffer_size}) must hold at least one iteration ({n} transitions)")
+    check(self.train.blind_touch_seeds == 0 or self.env.tactile,
+          "blind_touch_seeds needs a tactile env (--tactile=true): a blind arm hides the touch input")
     k = self.agent.n_step
     check(k == 1 or self.agent.learning_starts >= k * n,
           f"n_step ({k}) needs learning_starts >= n_step x num_envs ({k * n}): a window must be filled")

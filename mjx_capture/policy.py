@@ -114,9 +114,12 @@ class LoadedPolicy:
     _, self._act = agents.inference(meta)
     self.params = params
     self.obs_norm = bool(meta["obs_norm"])
+    self.touch_input_gain = float(meta.get("touch_input_gain", 1.0))
     self.obs_stats = normalization.RunningStats(jnp.asarray(obs_mean), jnp.asarray(obs_var), jnp.zeros(()))
 
   def act(self, obs: jax.Array) -> jax.Array:
+    if self.touch_input_gain != 1.0:  # a blind-arm policy (TrainConfig.blind_touch_seeds)
+      obs = observation.scale_touch(obs, self.touch_input_gain, self.env_cfg.obs_mode)
     if self.obs_norm:
       obs = normalization.normalize(self.obs_stats, obs)
     return self._act(self.params, obs)

@@ -49,11 +49,11 @@ def test_scale_touch_changes_only_the_touch_entry():
   for mode in ("paper", "rot6d"):
     n = observation.size(mode, True)
     obs = jnp.arange(2 * n, dtype=jnp.float32).reshape(2, n) + 1.0
-    got = np.asarray(evaluation.scale_touch(obs, 10.0, mode))
+    got = np.asarray(observation.scale_touch(obs, 10.0, mode))
     want = np.asarray(obs).copy()
     want[:, n - 1] *= 10.0  # the layout's last entry is the touch force
     np.testing.assert_array_equal(got, want)
-    assert np.all(np.asarray(evaluation.scale_touch(obs, 0.0, mode))[:, -1] == 0)
+    assert np.all(np.asarray(observation.scale_touch(obs, 0.0, mode))[:, -1] == 0)
 
 
 @pytest.mark.slow

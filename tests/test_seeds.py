@@ -85,3 +85,47 @@ def test_multi_seed_run_logs_exports_resumes_and_scores_held_out(tmp_path):
     assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100, 100, 200, 200, 300, 300]
   with pytest.raises(loop.RunError, match="different configuration"):
     loop.train(tiny(3), stopped, resume=True, progress=False)
+
+
+@pytest.mark.slow
+def test_blind_arm_hides_touch_in_training_evaluation_and_export(tmp_path):
+  """TrainConfig.blind_touch_seeds (issue 16): in a 2-seed program with one blind seed, seed 0
+  learns exactly as a tactile one-seed run, seed 1 as a blind one-seed run; the blind seed's
+  replay never holds a touch reading, and its exported policy ignores touch."""
+  from mjx_capture.task import observation
+
+  cfg2 = tiny(2, blind_touch_seeds=1)
+  env = CaptureEnv(cfg2.env)
+  tr2 = Trainer(cfg2, env)
+  ts2 = tr2.init()
+  for _ in range(3):
+    ts2, _ = tr2.train_chunk(ts2)
+  np.testing.assert_array_equal(np.asarray(ts2.touch_gain), [1.0, 0.0])
+  touch = next(e for e in observation.layout(cfg2.env.obs_mode, True) if e.name == "touch").start
+  assert np.all(np.asarray(ts2.buffer.data.obs)[1, :, touch] == 0)
+  assert np.all(np.asarray(ts2.buffer.data.next_obs)[1, :, touch] == 0)
+  for i, blind in ((0, 0), (1, 1)):
+    tr1 = Trainer(tiny(1, blind_touch_seeds=blind), env)
+    ts1 = tr1.init(jax.random.fold_in(jax.random.PRNGKey(0), i))
+    for _ in range(3):
+      ts1, _ = tr1.train_chunk(ts1)
+    for a, b in zip(jax.tree.leaves(tr1.policy_params(ts1)), jax.tree.leaves(tr2.policy_params(ts2))):
+      np.testing.assert_allclose(np.asarray(a), np.asarray(b)[i], rtol=2e-4, atol=2e-5)
+  out = str(tmp_path / "arms")
+  loop.train(cfg2, out, progress=False)
+  obs = np.zeros((2, env.observation_size), np.float32)
+  obs[1, touch] = 500.0  # a hard contact
+  for i, gain in ((0, 1.0), (1, 0.0)):
+    pol = policy_lib.load_policy(os.path.join(out, f"seed{i}", "policy_final"))
+    assert pol.meta.get("touch_input_gain", 1.0) == gain
+    a = np.asarray(pol.act(obs))
+    assert np.allclose(a[0], a[1]) == (gain == 0.0)  # only the blind policy ignores the reading
+
+
+def test_blind_arm_needs_a_tactile_env():
+  from mjx_capture.config import ConfigError
+
+  with pytest.raises(ConfigError, match="blind_touch_seeds needs a tactile env"):
+    preset("cpu", env={"tactile": False}, train={"seeds": 2, "blind_touch_seeds": 1})
+  with pytest.raises(ConfigError, match="blind_touch_seeds must be in"):
+    preset("cpu", env={"tactile": True}, train={"seeds": 2, "blind_touch_seeds": 3})

@@ -63,6 +63,12 @@ def size(obs_mode: str, tactile: bool) -> int:
   return layout(obs_mode, tactile)[-1].stop
 
 
+def scale_touch(obs, scale, obs_mode: str):
+  """A tactile observation (batch) with its touch entry multiplied by `scale` (0: blind to touch)."""
+  touch = next(e for e in layout(obs_mode, True) if e.name == "touch")
+  return jnp.asarray(obs).at[..., touch.start:touch.stop].multiply(scale)
+
+
 def describe(obs_mode: str = "paper", tactile: bool = True) -> str:
   """A printable index table (used in docs and `python -m mjx_capture.task.observation`)."""
   rows = [f"{'index':>7}  {'name':<15} meaning"]

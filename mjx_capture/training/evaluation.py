@@ -67,15 +67,9 @@ def evaluate_policy(policy, env_cfg, episodes: int, seed: int, record: bool = Fa
                      f"(policy: {[x[0] for x in saved]}; env: {[x[0] for x in layout]})")
   act = policy.act
   if touch_scale != 1.0:
-    act = lambda obs: policy.act(scale_touch(obs, touch_scale, env.cfg.obs_mode))
+    act = lambda obs: policy.act(observation.scale_touch(obs, touch_scale, env.cfg.obs_mode))
   run = jax.jit(lambda k: run_episodes(env, act, k, episodes, record))
   return jax.device_get(run(jax.random.PRNGKey(seed))), env
-
-
-def scale_touch(obs, scale: float, obs_mode: str):
-  """A tactile observation batch with its touch entry multiplied by `scale`."""
-  touch = next(e for e in observation.layout(obs_mode, True) if e.name == "touch")
-  return obs.at[..., touch.start:touch.stop].multiply(scale)
 
 
 def wilson_interval(successes: float, n: int, z: float = 1.959964) -> tuple[float, float]:

@@ -164,7 +164,8 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance):
         os.path.join(seed_dir(logdir, seeds, i), name), params, stats, cfg.env,
         trainer.agent.policy_meta, cfg.agent.obs_norm,
         extra={"trained_env_steps": steps, "eval": summary, "train_config": cfg.to_dict()["train"],
-               **({"seed_index": i} if seeds > 1 else {}), **(provenance or {})})
+               **({"seed_index": i} if seeds > 1 else {}), **(provenance or {}),
+               **({"touch_input_gain": trainer.touch_gain(i)} if tc.blind_touch_seeds else {})})
 
   def evaluate(ts, steps):
     t0 = time.perf_counter()

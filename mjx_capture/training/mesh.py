@@ -57,7 +57,7 @@ def trainer_state_shardings(abstract_state: Any, mesh: Mesh) -> Any:
           data=jax.tree.map(lambda _: sp, abstract_state.buffer.data),
           ptr=rep, size=rep),
       obs_stats=jax.tree.map(lambda _: rep, abstract_state.obs_stats),
-      key=rep, env_steps=rep, iteration=rep)
+      key=rep, env_steps=rep, iteration=rep, touch_gain=rep)
 
 
 def partitioned(fn, mesh: Optional[Mesh]):

@@ -20,6 +20,7 @@ from jax.sharding import Mesh
 from mjx_capture import agents
 from mjx_capture.agents import normalization, replay
 from mjx_capture.config import RunConfig
+from mjx_capture.task import observation
 from mjx_capture.task.env import EPISODE_METRICS, AutoReset
 from mjx_capture.training import evaluation, memory
 from mjx_capture.training import mesh as mesh_lib
@@ -34,6 +35,7 @@ class TrainerState:
   key: jax.Array
   env_steps: jax.Array  # transitions collected so far
   iteration: jax.Array
+  touch_gain: jax.Array  # 1, or 0 for a blind-arm seed (TrainConfig.blind_touch_seeds)
 
 
 def update_schedule(num_envs: int, utd: float) -> tuple[int, int]:
@@ -128,7 +130,18 @@ class Trainer:
     over_seeds = (lambda f, **kw: jax.vmap(f, **kw)) if self.seeds > 1 else (lambda f, **kw: f)
     self._init_jit = jax.jit(over_seeds(self.init_state), **init_out)
     self.train_chunk = jax.jit(over_seeds(self.chunk), donate_argnums=0, **chunk_out)
-    self.evaluate = jax.jit(over_seeds(self.evaluate_one, in_axes=(0, 0, None, None)), static_argnums=3)
+    self._evaluate = jax.jit(over_seeds(self.evaluate_one, in_axes=(0, 0, None, None, 0)), static_argnums=3)
+    blind = cfg.train.blind_touch_seeds
+    gains = jnp.asarray([1.0] * (self.seeds - blind) + [0.0] * blind, jnp.float32)
+    self.touch_gains = gains if self.seeds > 1 else gains[0]
+
+  def touch_gain(self, seed: int) -> float:
+    """1.0, or 0.0 where seed `seed` is of the blind arm."""
+    return float(jnp.reshape(self.touch_gains, (-1,))[seed])
+
+  def evaluate(self, policy_params, obs_stats, key, num_episodes: int):
+    """Every seed's deterministic policy on `num_episodes` fresh episodes (its touch as it trained)."""
+    return self._evaluate(policy_params, obs_stats, key, num_episodes, self.touch_gains)
 
   @property
   def effective_utd(self) -> float:
@@ -145,9 +158,16 @@ class Trainer:
     self.memory_warning = memory.check(self)
     if key is None:
       key = seed_keys(self.cfg.train.seed, self.seeds)
-    return self._init_jit(key)
+    return self._init_jit(key, self.touch_gains)
 
-  def init_state(self, key: jax.Array) -> TrainerState:
+  def seen(self, touch_gain, obs):
+    """The observation as the agent sees it: its touch entry times the seed's gain (a blind seed
+    sees 0); the identity unless the run has a blind arm."""
+    if self.cfg.train.blind_touch_seeds == 0:
+      return obs
+    return observation.scale_touch(obs, touch_gain, self.cfg.env.obs_mode)
+
+  def init_state(self, key: jax.Array, touch_gain=1.0) -> TrainerState:
     """One seed's start state as a traceable function (built straight into its shardings)."""
     k_agent, k_env, k_run = jax.random.split(key, 3)
     keys = self.shard_batch(jax.random.split(k_env, self.cfg.train.num_envs))
@@ -160,6 +180,7 @@ class Trainer:
         key=k_run,
         env_steps=jnp.zeros((), jnp.int32),
         iteration=jnp.zeros((), jnp.int32),
+        touch_gain=jnp.asarray(touch_gain, jnp.float32),
     )
 
   def normalize(self, stats, obs):
@@ -169,7 +190,7 @@ class Trainer:
   def iteration(self, ts: TrainerState, _):
     ac, n = self.cfg.agent, self.cfg.train.num_envs
     key, k_act, k_rand, k_upd = jax.random.split(ts.key, 4)
-    obs = ts.env_state.obs
+    obs = self.seen(ts.touch_gain, ts.env_state.obs)
     learned = self.agent.explore(self.behaviour_params(ts.agent), self.normalize(ts.obs_stats, obs), k_act)
     random = jax.random.uniform(k_rand, learned.shape, minval=-1.0, maxval=1.0)
     warm = ts.env_steps < ac.learning_starts
@@ -178,7 +199,7 @@ class Trainer:
     env_state = self._step_envs(ts.env_state, self.shard_batch(action))
     info = env_state.info
     trans = replay.Transition(
-        obs=obs, action=action, reward=env_state.reward, next_obs=info["final_obs"],
+        obs=obs, action=action, reward=env_state.reward, next_obs=self.seen(ts.touch_gain, info["final_obs"]),
         discount=1.0 - info["terminated"],
         mask=1.0 - env_state.metrics.get("nan_reset", jnp.zeros(n)),
         last=env_state.done if ac.n_step > 1 else None)
@@ -200,7 +221,7 @@ class Trainer:
     agent_state, losses, did = jax.lax.cond(due, do_updates, skip, ts.agent)
 
     ep = episode_stats(env_state.done, info["episode"])
-    new = TrainerState(agent_state, env_state, buffer, stats, key, env_steps, ts.iteration + 1)
+    new = TrainerState(agent_state, env_state, buffer, stats, key, env_steps, ts.iteration + 1, ts.touch_gain)
     return new, (ep, losses, did, jnp.mean(env_state.reward))
 
   def chunk(self, ts: TrainerState):
@@ -215,9 +236,9 @@ class Trainer:
     return ts, metrics
 
   # ------------------------------------------------------------------ evaluation
-  def evaluate_one(self, policy_params, obs_stats, key, num_episodes: int):
+  def evaluate_one(self, policy_params, obs_stats, key, num_episodes: int, touch_gain=1.0):
     """Deterministic policy on `num_episodes` fresh randomised episodes, one full episode each."""
-    act = lambda obs: self.agent.act(policy_params, self.normalize(obs_stats, obs))
+    act = lambda obs: self.agent.act(policy_params, self.normalize(obs_stats, self.seen(touch_gain, obs)))
     split = self.mesh is not None and num_episodes % self.mesh.size == 0  # episodes over devices
     return evaluation.run_episodes(self.env, act, key, num_episodes,
                                    place=self.shard_batch if split else (lambda x: x))
