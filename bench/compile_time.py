@@ -40,7 +40,9 @@ def first_chunk_s(cache: str, logdir: str) -> float:
          "--progress=false", *FLAGS.extra]
   csv_path = os.path.join(logdir, "train.csv")
   t0 = time.perf_counter()
-  proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+  err_path = os.path.join(os.path.dirname(logdir), os.path.basename(logdir) + ".stderr")
+  err = open(err_path, "w")  # a file, not a pipe: a chatty child never blocks on a full pipe
+  proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, text=True)
   try:
     while True:
       if os.path.exists(csv_path):
@@ -48,8 +50,9 @@ def first_chunk_s(cache: str, logdir: str) -> float:
           if len(f.read().splitlines()) >= 2:
             return time.perf_counter() - t0
       if proc.poll() is not None:
+        err.close()
         raise SystemExit(f"train.py ended (rc {proc.returncode}) before its first chunk: "
-                         f"{proc.stderr.read().strip()[-500:]}")
+                         f"{open(err_path).read().strip()[-500:]}")
       if time.perf_counter() - t0 > FLAGS.timeout_s:
         raise SystemExit(f"no first chunk within {FLAGS.timeout_s:.0f} s")
       time.sleep(0.05)
@@ -57,25 +60,27 @@ def first_chunk_s(cache: str, logdir: str) -> float:
     if proc.poll() is None:
       proc.send_signal(signal.SIGKILL)
       proc.wait()
+    err.close()
 
 
 def main(_):
-  import jax
-
-  from bench import common
-
-  device = common.device_name()
   work = tempfile.mkdtemp(prefix="compile_time_")
   cache = os.path.join(work, "cache")
   rows = []
   try:
     for name, folder in (("off", ""), ("cold", cache), ("warm", cache)):
       s = first_chunk_s(folder, os.path.join(work, f"run_{name}"))
-      print(f"{device}  preset {FLAGS.preset}  cache {name:>4}: first chunk {s:6.1f} s after launch", flush=True)
+      print(f"preset {FLAGS.preset}  cache {name:>4}: first chunk {s:6.1f} s after launch", flush=True)
       rows.append((f"compile_{FLAGS.preset}", "", f"first_chunk_s_{name}", s))
   finally:
     shutil.rmtree(work, ignore_errors=True)
-  print(f"jax {jax.__version__}")
+  # JAX starts in this process only now: it must not hold the device while the children run.
+  import jax
+
+  from bench import common
+
+  device = common.device_name()
+  print(f"{device}  jax {jax.__version__}")
   if FLAGS.out:
     common.append_rows(rows, FLAGS.out, device=device)
 

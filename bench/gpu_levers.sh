@@ -25,4 +25,4 @@ for stage in "$@"; do
   echo "+ ${cmd[*]}" | tee -a "$LOG"
   "${cmd[@]}" 2>&1 | filt | tee -a "$LOG"
 done
-kill $PACKER 2>/dev/null; pack
+kill $PACKER 2>/dev/null; wait $PACKER 2>/dev/null; pack

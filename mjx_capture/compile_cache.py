@@ -10,6 +10,7 @@ preset and version; entries are written only for programs that took at least
 from __future__ import annotations
 
 import os
+import sys
 from typing import Optional
 
 MIN_COMPILE_TIME_S = 1.0  # JAX's own default; the programs worth keeping take 10 s and more
@@ -25,19 +26,32 @@ def default_dir() -> str:
 
 
 def enable(directory: Optional[str]) -> Optional[str]:
-  """Turns the cache on in `directory` (None: the default folder; "": off) and returns the folder
-  used, or None when off. Raises OSError (one line) if the folder cannot be created or written."""
+  """Turns the cache on in `directory` (None: the default folder; "": off, even where
+  $JAX_COMPILATION_CACHE_DIR is set) and returns the folder used, or None when off. A folder the
+  user named that cannot be created or written raises OSError (one line); the default folder in
+  that state only warns, and the run goes on uncached."""
+  import jax
+
   if directory == "":
+    jax.config.update("jax_enable_compilation_cache", False)
     return None
+  named = directory is not None
   directory = os.path.abspath(os.path.expanduser(directory or default_dir()))
+  problem = None
   try:
     os.makedirs(directory, exist_ok=True)
   except OSError as e:
-    raise OSError(f"--compile_cache={directory}: cannot create the folder ({e.strerror})") from None
-  if not os.access(directory, os.W_OK | os.X_OK):
-    raise OSError(f"--compile_cache={directory}: the folder is not writable")
-  import jax
-
+    problem = f"cannot create the folder ({e.strerror})"
+  if problem is None and not os.access(directory, os.W_OK | os.X_OK):
+    problem = "the folder is not writable"
+  if problem:
+    if named:
+      raise OSError(f"--compile_cache={directory}: {problem}")
+    print(f"warning: compilation cache off: {directory}: {problem} (--compile_cache=DIR picks another)",
+          file=sys.stderr)
+    jax.config.update("jax_enable_compilation_cache", False)
+    return None
+  jax.config.update("jax_enable_compilation_cache", True)
   jax.config.update("jax_compilation_cache_dir", directory)
   jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_TIME_S)
   jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)

@@ -54,3 +54,29 @@ def test_compile_cache_flag_fills_a_folder_and_a_cached_start_learns_the_same(tm
               env=env_free)
   assert r.returncode == 2 and "--compile_cache=/proc/no_such/cache: cannot create" in r.stderr
   assert "Traceback" not in r.stderr
+
+
+def test_compile_cache_off_and_an_unusable_default_folder(monkeypatch, tmp_path, capsys):
+  """--compile_cache= turns the cache off even where $JAX_COMPILATION_CACHE_DIR is set; a default
+  folder that cannot be made only warns (the run goes on uncached); a named one is refused."""
+  import jax
+
+  from mjx_capture import compile_cache
+
+  keys = ("jax_enable_compilation_cache", "jax_compilation_cache_dir")
+  saved = {k: getattr(jax.config, k) for k in keys}
+  try:
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "env_cache"))
+    assert compile_cache.enable("") is None and not jax.config.jax_enable_compilation_cache
+    assert compile_cache.enable(None) == str(tmp_path / "env_cache")  # JAX's own variable is the default
+    assert jax.config.jax_enable_compilation_cache
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(blocker / "cache"))  # under a file: cannot exist
+    assert compile_cache.enable(None) is None and not jax.config.jax_enable_compilation_cache
+    assert "compilation cache off" in capsys.readouterr().err
+    with pytest.raises(OSError, match="cannot create the folder"):
+      compile_cache.enable(str(blocker / "cache"))
+  finally:
+    for k, v in saved.items():
+      jax.config.update(k, v)

@@ -72,3 +72,18 @@ def test_eval_touch_scale_flag_reports_it_and_refuses_a_blind_policy():
                                     "touch_impulse", "target_dv"} <= set(s)
   r = run("--policy=policies/no_tactile", "--episodes=8", "--touch_scale=0")
   assert r.returncode == 2 and "touch_scale needs a tactile policy" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_running_gentleness_metrics_restart_with_each_episode(clean_env):
+  """AutoReset gives a fresh episode (step 0) the finished episode's metrics: the running peak and
+  impulse must restart from 0, not from those (train.csv would climb for ever)."""
+  import jax
+  import jax.numpy as jnp
+
+  s = clean_env.reset(jax.random.PRNGKey(0))
+  s = s.replace(metrics={**s.metrics, "peak_touch": jnp.float32(999.0), "touch_impulse": jnp.float32(999.0)})
+  s1 = clean_env.step(s, jnp.zeros(6))
+  assert float(s1.metrics["peak_touch"]) == float(s1.metrics["touch"])
+  assert float(s1.metrics["touch_impulse"]) == pytest.approx(float(s1.metrics["touch"]) * clean_env.env.cfg.control_dt)
+  later = s1.replace(metrics={**s1.metrics, "peak_touch": jnp.float32(7.0)})  # mid-episode: kept
+  assert float(clean_env.step(later, jnp.zeros(6)).metrics["peak_touch"]) == 7.0

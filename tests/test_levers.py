@@ -143,3 +143,33 @@ def test_nstep_trains_through_the_trainer():
   ts, m = tr.train_chunk(ts)
   assert ts.buffer.data.last is not None and float(ts.buffer.data.last.sum()) >= 4  # 160 steps: ends
   assert int(ts.agent.updates) > 0 and np.isfinite(float(m["critic_loss"]))
+
+
+def test_network_precision_reaches_every_network_product_and_only_those():
+  """SACConfig.network_precision: the update's and the policy's matrix products carry it; ""
+  leaves them at the process default (whatever a plain product gets here)."""
+  plain = jax.make_jaxpr(lambda a: a @ a)(jnp.ones((2, 2))).jaxpr.eqns[0].params["precision"]
+  for setting, want in (("highest", "HIGHEST"), ("default", "DEFAULT"), ("", None)):
+    cfg = SACConfig(actor_hidden=(8,), critic_hidden=(8,), batch_size=16, buffer_size=16, network_precision=setting)
+    agent = agents.make(cfg, 5, 6)
+    state = agent.init(jax.random.PRNGKey(0))
+    for fn, args in ((agent.update, (state, _random_batch(jax.random.PRNGKey(1), n=16), jax.random.PRNGKey(2))),
+                     (agent.act, (state.actor_params, jnp.zeros((3, 5)))),
+                     (agent.explore, (state.actor_params, jnp.zeros((3, 5)), jax.random.PRNGKey(3)))):
+      eqns = [e for e in _all_eqns(jax.make_jaxpr(fn)(*args).jaxpr) if e.primitive.name == "dot_general"]
+      assert eqns
+      got = {str(e.params["precision"]) for e in eqns}
+      if want is None:
+        assert got == {str(plain)}, got
+      else:
+        assert all(want in g for g in got), got
+
+
+def _all_eqns(jaxpr):
+  for e in jaxpr.eqns:
+    yield e
+    for v in e.params.values():
+      for sub in (v if isinstance(v, (list, tuple)) else [v]):
+        inner = getattr(sub, "jaxpr", None)
+        if inner is not None:
+          yield from _all_eqns(getattr(inner, "jaxpr", inner))

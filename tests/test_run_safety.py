@@ -183,3 +183,22 @@ def test_a_full_disk_ends_the_run_in_one_line_and_resume_continues(tmp_path):
     assert checkpoint.latest_step(os.path.join(d, "checkpoints")) == 600
   finally:
     subprocess.run(["umount", str(mnt)], capture_output=True)
+
+
+def test_a_checkpoint_of_an_earlier_state_format_is_refused_as_such(tmp_path, monkeypatch):
+  """A checkpoint whose arrays no longer fit because the trainer state's layout changed (not the
+  config) says so, instead of blaming the config."""
+  import jax.numpy as jnp
+
+  from mjx_capture.training import checkpoint
+
+  d = str(tmp_path / "ckpt")
+  old_state = {"q0": jnp.ones(3), "q1": jnp.ones(3)}  # two critics, as before the ensemble
+  monkeypatch.setattr(checkpoint, "STATE_FORMAT", 1)
+  checkpoint.save(d, 10, old_state, {})
+  monkeypatch.undo()
+  with pytest.raises(checkpoint.CheckpointError, match="earlier version of mjx-capture .*state format 1"):
+    checkpoint.restore(d, {"q": jnp.ones((2, 3))})
+  checkpoint.save(d, 20, {"q": jnp.zeros((2, 3))}, {})  # this version's format, another config
+  with pytest.raises(checkpoint.CheckpointError, match="another config"):
+    checkpoint.restore(d, {"q": jnp.ones((4, 3))}, step=20)

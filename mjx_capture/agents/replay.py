@@ -99,20 +99,22 @@ def sample_nstep(state: ReplayState, key: jax.Array, batch_size: int, groups: in
   idx = (newest - age)[..., None] + rows_per_add * jnp.arange(steps)  # (groups, per, steps)
   idx = idx % cap
 
-  def take(buf):
+  def take(buf, at):  # rows `at` (groups, per[, steps]) of every group
     buf_g = buf.reshape(groups, cap, *buf.shape[1:])
-    return jax.vmap(lambda b, i: b[i])(buf_g, idx)  # (groups, per, steps, ...)
+    return jax.vmap(lambda b, i: b[i])(buf_g, at)
 
-  w = jax.tree.map(take, state.data)
-  ended_before = jnp.concatenate([jnp.zeros_like(w.last[..., :1]), w.last[..., :-1]], axis=-1)
+  d = state.data
+  # Only the scalars are read over the whole window; observations at its two ends.
+  last, reward, discount, mask = (take(x, idx) for x in (d.last, d.reward, d.discount, d.mask))
+  ended_before = jnp.concatenate([jnp.zeros_like(last[..., :1]), last[..., :-1]], axis=-1)
   alive = jnp.cumprod(1.0 - ended_before, axis=-1)  # transition k is in the window
   used = jnp.sum(alive, axis=-1).astype(jnp.int32)  # m, 1..steps
   end = (used - 1)[..., None]
-  at_end = lambda x: jnp.take_along_axis(x, end.reshape(end.shape + (1,) * (x.ndim - 3)), axis=2)[:, :, 0]
+  at_end = lambda x: jnp.take_along_axis(x, end, axis=2)[..., 0]
   out = Transition(
-      obs=w.obs[:, :, 0], action=w.action[:, :, 0],
-      reward=jnp.sum(alive * gamma ** jnp.arange(steps) * w.reward, axis=-1),
-      next_obs=at_end(w.next_obs),
-      discount=gamma ** (used - 1).astype(jnp.float32) * at_end(w.discount),
-      mask=jnp.min(jnp.where(alive > 0, w.mask, 1.0), axis=-1))
+      obs=take(d.obs, idx[..., 0]), action=take(d.action, idx[..., 0]),
+      reward=jnp.sum(alive * gamma ** jnp.arange(steps) * reward, axis=-1),
+      next_obs=take(d.next_obs, at_end(idx)),
+      discount=gamma ** (used - 1).astype(jnp.float32) * at_end(discount),
+      mask=jnp.min(jnp.where(alive > 0, mask, 1.0), axis=-1))
   return jax.tree.map(lambda x: x.reshape(batch_size, *x.shape[2:]), out)

@@ -247,12 +247,15 @@ class CaptureEnv(Env):
 
     # Start from the incoming metrics so keys added by wrappers (brax's EpisodeWrapper) persist.
     metrics = dict(state.metrics)
+    # Per-episode running values: AutoReset hands a fresh episode (step 0) the finished one's
+    # metrics, so they restart here rather than from those.
+    running = lambda k: jnp.where(state.info["step"] == 0, 0.0, state.metrics[k])
     metrics.update({t: named[t] for t in rewards.TERMS + ("distance_m", "angle_rad")})
     metrics.update(
-        total=reward, touch=touch, peak_touch=jnp.maximum(state.metrics["peak_touch"], touch),
+        total=reward, touch=touch, peak_touch=jnp.maximum(running("peak_touch"), touch),
         # Gentleness: the impulse of the summed normal force so far (N s), and how far contact
         # has changed the target's drift (m/s; nothing else acts on it in zero g).
-        touch_impulse=state.metrics["touch_impulse"] + touch * cfg.control_dt,
+        touch_impulse=running("touch_impulse") + touch * cfg.control_dt,
         target_dv=jnp.linalg.norm(t_vel - state.info["target_linvel0"]),
         in_contact=contact.astype(jnp.float32),
         enclosed=named["surrounding"], success=streak.success.astype(jnp.float32),

@@ -40,6 +40,12 @@ def _manifest(leaves) -> list:
           for x in leaves]
 
 
+# The layout of the trainer state a checkpoint holds. Raised when its arrays change for every
+# config (2: twin critics stacked as one ensemble, gentleness metrics, sensing memory; session 7),
+# so that an older checkpoint is refused as such rather than as another config's.
+STATE_FORMAT = 2
+
+
 def save(directory: str, step: int, state: Any, config: dict, keep: int = 3,
          exclude: tuple[str, ...] = ()) -> None:
   """Saves `state` (a pytree) as checkpoint `step`. `exclude`: top-level fields to leave out
@@ -49,7 +55,8 @@ def save(directory: str, step: int, state: Any, config: dict, keep: int = 3,
   leaves = jax.tree.leaves(parts)
   # Zero-size arrays (e.g. MJX's empty actuator fields) carry no data: rebuilt from the template.
   items = {f"l{i:05d}": x for i, x in enumerate(leaves) if np.size(x) > 0}
-  meta = {"manifest": _manifest(leaves), "config": config, "exclude": list(exclude), "step": step}
+  meta = {"manifest": _manifest(leaves), "config": config, "exclude": list(exclude), "step": step,
+          "state_format": STATE_FORMAT}
   try:
     with _orbax_errors_held_back():
       _save(directory, step, keep, items, meta)
@@ -141,6 +148,11 @@ def restore(directory: str, template: Any, step: Optional[int] = None) -> tuple[
     parts = _split(template, exclude)
     leaves, treedef = jax.tree.flatten(parts)
     want = _manifest(leaves)
+    if meta.get("manifest") != want and meta.get("state_format", 1) != STATE_FORMAT:
+      raise CheckpointError(
+          f"checkpoint {step} in {directory} was written by an earlier version of mjx-capture "
+          f"(state format {meta.get('state_format', 1)}; this version reads {STATE_FORMAT}): resume it "
+          "with the version that wrote it, or start a new run in another --logdir")
     if meta.get("manifest") != want:
       raise CheckpointError(
           f"checkpoint {step} in {directory} does not match this run's state "

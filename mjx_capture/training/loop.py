@@ -35,7 +35,7 @@ from mjx_capture.training.trainer import Trainer
 # Train fields that may change between a run and its resumption (budget and schedule), and the
 # device count (a checkpoint restores on any number of devices).
 RESUMABLE_CHANGES = {"total_steps", "eval_every", "eval_episodes", "checkpoint_every",
-                     "keep_checkpoints", "time_limit_s", "devices", "heldout_episodes"}
+                     "keep_checkpoints", "time_limit_s", "devices", "heldout_episodes", "update_unroll"}
 
 
 class RunError(RuntimeError):

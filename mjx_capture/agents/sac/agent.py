@@ -11,11 +11,11 @@ from mjx_capture.agents.sac.config import SACConfig
 
 def make_agent(cfg: SACConfig, obs_size: int, action_size: int) -> Agent:
   nets = losses.Networks(cfg, obs_size, action_size)
-  deterministic = losses.make_policy(nets, deterministic=True)
+  deterministic = losses.make_policy(nets, deterministic=True, cfg=cfg)
   return Agent(
       init=lambda key: losses.init(cfg, nets, key),
       update=losses.make_update(cfg, nets),
-      explore=losses.make_policy(nets, deterministic=False),
+      explore=losses.make_policy(nets, deterministic=False, cfg=cfg),
       act=lambda params, obs: deterministic(params, obs, None),
       # With actor_ema, evaluation and export use the average; exploration the current actor.
       policy_params=lambda state: state.actor_params if state.ema_actor_params is None else state.ema_actor_params,

@@ -42,6 +42,11 @@ class SACConfig(AgentConfig):
   updates, then stay there (late updates refine instead of re-learning)."""
   lr_final_fraction: float = 0.1
   """Where the cosine decay of the learning rates ends, as a fraction of each start value."""
+  network_precision: str = dataclasses.field(default="", metadata={"choices": ("", "default", "high", "highest")})
+  """Matrix-product precision of the actor and critics (their updates and actions): "" = the
+  process default (JAX_DEFAULT_MATMUL_PRECISION, which our GPU runs set to highest for MJX's
+  contact maths); "default" lets the GPU use TF32 in the networks alone (H200: 5,738 vs 4,015
+  updates/s at batch 1024, bench/RESULTS.md) while the physics keeps the process's precision."""
   actor_ema: float = 0.0
   """Evaluation and export act with an exponential moving average of the actor's parameters,
   ema <- actor_ema * ema + (1 - actor_ema) * actor after every update (started at the initial

@@ -7,6 +7,7 @@ jittable, to be scanned by the trainer. Observations arrive already normalised.
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any, Callable
 
 import flax.struct
@@ -104,6 +105,13 @@ def make_losses(cfg: SACConfig, nets: Networks) -> tuple[Callable, Callable, Cal
   return critic_loss, actor_loss, alpha_loss
 
 
+def precision(cfg: SACConfig):
+  """The context the networks are traced in (SACConfig.network_precision)."""
+  if not cfg.network_precision:
+    return contextlib.nullcontext()
+  return jax.default_matmul_precision(cfg.network_precision)
+
+
 def make_update(cfg: SACConfig, nets: Networks) -> Callable:
   """update(state, batch, key) -> (state, metrics): one critic, actor, temperature and target
   step (SB3's order: critics on the current temperature, then actor, then temperature)."""
@@ -111,6 +119,10 @@ def make_update(cfg: SACConfig, nets: Networks) -> Callable:
   actor_opt, critic_opt, alpha_opt = make_optimizers(cfg)
 
   def update(state: SACState, batch: Transition, key: jax.Array):
+    with precision(cfg):
+      return _update(state, batch, key)
+
+  def _update(state: SACState, batch: Transition, key: jax.Array):
     k_critic, k_actor = jax.random.split(key)
     alpha = jnp.exp(state.log_alpha)
 
@@ -139,11 +151,12 @@ def make_update(cfg: SACConfig, nets: Networks) -> Callable:
   return update
 
 
-def make_policy(nets: Networks, deterministic: bool) -> Callable:
+def make_policy(nets: Networks, deterministic: bool, cfg: SACConfig = SACConfig()) -> Callable:
   """policy(actor_params, obs, key) -> action in [-1, 1]."""
 
   def policy(actor_params, obs, key):
-    mean, log_std = nets.actor.apply(actor_params, obs)
+    with precision(cfg):
+      mean, log_std = nets.actor.apply(actor_params, obs)
     if deterministic:
       return networks.deterministic_action(mean)
     return networks.sample_action(mean, log_std, key)[0]
