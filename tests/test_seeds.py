@@ -89,9 +89,9 @@ def test_multi_seed_run_logs_exports_resumes_and_scores_held_out(tmp_path):
 
 @pytest.mark.slow
 def test_blind_arm_hides_touch_in_training_evaluation_and_export(tmp_path):
-  """TrainConfig.blind_touch_seeds (issue 16): in a 2-seed program with one blind seed, seed 0
-  learns exactly as a tactile one-seed run, seed 1 as a blind one-seed run; the blind seed's
-  replay never holds a touch reading, and its exported policy ignores touch."""
+  """TrainConfig.blind_touch_seeds (issue 16): in a 2-seed program with one blind seed, seed 1
+  learns exactly as a blind one-seed run; the blind seed's replay never holds a touch reading,
+  and its exported policy ignores touch while the tactile seed's does not."""
   from mjx_capture.task import observation
 
   cfg2 = tiny(2, blind_touch_seeds=1)
@@ -104,13 +104,14 @@ def test_blind_arm_hides_touch_in_training_evaluation_and_export(tmp_path):
   touch = next(e for e in observation.layout(cfg2.env.obs_mode, True) if e.name == "touch").start
   assert np.all(np.asarray(ts2.buffer.data.obs)[1, :, touch] == 0)
   assert np.all(np.asarray(ts2.buffer.data.next_obs)[1, :, touch] == 0)
-  for i, blind in ((0, 0), (1, 1)):
-    tr1 = Trainer(tiny(1, blind_touch_seeds=blind), env)
-    ts1 = tr1.init(jax.random.fold_in(jax.random.PRNGKey(0), i))
-    for _ in range(3):
-      ts1, _ = tr1.train_chunk(ts1)
-    for a, b in zip(jax.tree.leaves(tr1.policy_params(ts1)), jax.tree.leaves(tr2.policy_params(ts2))):
-      np.testing.assert_allclose(np.asarray(a), np.asarray(b)[i], rtol=2e-4, atol=2e-5)
+  # The blind seed learns as a blind one-seed run (a tactile seed as a tactile run is
+  # test_seed_axis_equals_separate_runs).
+  tr1 = Trainer(tiny(1, blind_touch_seeds=1), env)
+  ts1 = tr1.init(jax.random.fold_in(jax.random.PRNGKey(0), 1))
+  for _ in range(3):
+    ts1, _ = tr1.train_chunk(ts1)
+  for a, b in zip(jax.tree.leaves(tr1.policy_params(ts1)), jax.tree.leaves(tr2.policy_params(ts2))):
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b)[1], rtol=2e-4, atol=2e-5)
   out = str(tmp_path / "arms")
   loop.train(cfg2, out, progress=False)
   obs = np.zeros((2, env.observation_size), np.float32)
