@@ -20,7 +20,7 @@ for stage in "$@"; do
   IFS=: read -r name secs flags <<< "$stage"
   IFS=';' read -r -a extra <<< "$flags"
   cmd=(python3 bench/train_seeds.py --preset=gpu --tactile=true --seeds=3 --time_limit_s="$secs"
-       --eval_every=500000 --eval_episodes=256 --final_episodes=1000 --total_steps=50000000
+       --eval_every=500000 --eval_episodes=256 --final_episodes=1000 --total_steps=50000000 --threshold=0.95
        --checkpoint_every=100000000 --out=/tmp/runs/"$name" --tag="$name" --results="$OUT/results.csv" "${extra[@]}")
   echo "+ ${cmd[*]}" | tee -a "$LOG"
   "${cmd[@]}" 2>&1 | filt | tee -a "$LOG"
