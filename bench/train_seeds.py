@@ -39,6 +39,8 @@ def _define_flags():
   flags.DEFINE_bool("tactile", True, "Tactile agent (40-D) or not (39-D).")
   flags.DEFINE_integer("seeds", 3, "Seeds trained side by side (vmapped).")
   flags.DEFINE_integer("seed", 0, "Base seed; seed i uses fold_in(base, i).")
+  flags.DEFINE_integer("blind_touch_seeds", 0, "The last this-many seeds see their touch input as 0 "
+                       "(issue 16's blind arm, in the same program; needs --tactile=true).")
   flags.DEFINE_string("preset", "fast", "Trainer preset.")
   flags.DEFINE_integer("num_envs", None, "Envs per seed (default: the preset's).")
   flags.DEFINE_integer("total_steps", None, "Env steps per seed (default: the preset's).")
@@ -72,9 +74,10 @@ def result_rows(out: str, name: str, num_envs: int) -> list:
   n_seeds, ep = len(final["seeds"]), final["final_episodes"]
   steps = [int(r["env_steps"]) for r in chunks]
   sps = [n_seeds * (b - a) / float(r["chunk_s"]) for a, b, r in zip([0] + steps, steps, chunks)]
+  blind = _blind_seeds(out)
   rows = []
   for i, s in enumerate(final["seeds"]):
-    b = f"{name}_seed{i}"
+    b = f"{name}_{'blind_' if i >= n_seeds - blind else ''}seed{i}"
     rows += [(b, num_envs, f"best_success_rate_{ep}ep_heldout", s["success_rate"]),
              (b, num_envs, f"last_success_rate_{ep}ep_heldout", s["last"]["success_rate"]),
              (b, num_envs, "best_selected_at_wall_s", round(s["selected_at_wall_s"], 1)),
@@ -87,6 +90,15 @@ def result_rows(out: str, name: str, num_envs: int) -> list:
   return rows + [(n, num_envs, "train_wall_s_incl_compile", round(final["train_wall_s"], 1)),
                  (n, num_envs, "env_steps_per_seed", final["env_steps_per_seed"]),
                  (n, num_envs, "env_steps_per_s_all_seeds_median_chunk", float(np.median(sps)))]
+
+
+def _blind_seeds(out: str) -> int:
+  """TrainConfig.blind_touch_seeds of the run in `out` (0 for runs from before the field)."""
+  try:
+    with open(os.path.join(out, "config.json")) as f:
+      return int(json.load(f).get("train", {}).get("blind_touch_seeds", 0))
+  except (OSError, ValueError):
+    return 0
 
 
 def _parse_overrides(items):
@@ -131,6 +143,7 @@ def main(_):
 
   train = {k: getattr(FLAGS, k) for k in ("num_envs", "total_steps") if getattr(FLAGS, k)}
   train.update(seeds=FLAGS.seeds, seed=FLAGS.seed, time_limit_s=FLAGS.time_limit_s,
+               blind_touch_seeds=FLAGS.blind_touch_seeds,
                eval_every=FLAGS.eval_every, eval_episodes=FLAGS.eval_episodes,
                heldout_episodes=FLAGS.final_episodes)
   if FLAGS.checkpoint_every is not None:

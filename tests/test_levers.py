@@ -146,8 +146,8 @@ def test_nstep_trains_through_the_trainer():
 
 
 def test_network_precision_reaches_every_network_product_and_only_those():
-  """SACConfig.network_precision: the update's and the policy's matrix products carry it; ""
-  leaves them at the process default (whatever a plain product gets here)."""
+  """SACConfig.network_precision: the update's, the policy's and the exported policy's matrix
+  products carry it; "" leaves them at the process default (whatever a plain product gets here)."""
   plain = jax.make_jaxpr(lambda a: a @ a)(jnp.ones((2, 2))).jaxpr.eqns[0].params["precision"]
   for setting, want in (("highest", "HIGHEST"), ("default", "DEFAULT"), ("", None)):
     cfg = SACConfig(actor_hidden=(8,), critic_hidden=(8,), batch_size=16, buffer_size=16, network_precision=setting)
@@ -155,7 +155,9 @@ def test_network_precision_reaches_every_network_product_and_only_those():
     state = agent.init(jax.random.PRNGKey(0))
     for fn, args in ((agent.update, (state, _random_batch(jax.random.PRNGKey(1), n=16), jax.random.PRNGKey(2))),
                      (agent.act, (state.actor_params, jnp.zeros((3, 5)))),
-                     (agent.explore, (state.actor_params, jnp.zeros((3, 5)), jax.random.PRNGKey(3)))):
+                     (agent.explore, (state.actor_params, jnp.zeros((3, 5)), jax.random.PRNGKey(3))),
+                     # the exported policy acts at the precision it was trained with
+                     (agents.inference(agent.policy_meta)[1], (state.actor_params, jnp.zeros((3, 5))))):
       eqns = [e for e in _all_eqns(jax.make_jaxpr(fn)(*args).jaxpr) if e.primitive.name == "dot_general"]
       assert eqns
       got = {str(e.params["precision"]) for e in eqns}

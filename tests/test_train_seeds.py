@@ -22,3 +22,29 @@ def test_result_rows_reproduce_the_committed_rows(agent):
   for bench, n, metric, value in rows:
     # append_rows keeps 6 significant digits; the first GPU study's rows were written out in full.
     assert n == 256 and float(committed[(bench, metric)]) == pytest.approx(value, rel=1e-5), (bench, metric)
+
+
+
+def test_blind_arm_seeds_are_named_in_the_rows(tmp_path):
+  """A run with TrainConfig.blind_touch_seeds (issue 16's blind arm in the tactile program): its
+  last seeds' rows say `blind_`, and the per-seed rows are the ones the device call committed.
+  (The device call kept no train.csv; a two-chunk one stands in for the throughput row.)"""
+  import shutil
+  name = "learning/gpu_preset/tactile/tf32_horizon_both"
+  src = os.path.join(ROOT, "results", "gpu_session8", "horizon_both", "tf32_horizon_both")
+  for f in ("final.json", "config.json", "eval.csv"):
+    shutil.copy(os.path.join(src, f), tmp_path / f)
+  (tmp_path / "train.csv").write_text("env_steps,chunk_s\n1000,2.0\n3000,1.0\n")
+  rows = train_seeds.result_rows(str(tmp_path), name, 256)
+  benches = sorted({b for b, *_ in rows})
+  assert benches == sorted([f"{name}_seed{i}" for i in range(3)] + [f"{name}_blind_seed{i}" for i in range(3, 6)]
+                           + [f"{name}_6seeds"])
+  with open(os.path.join(ROOT, "bench", "results.csv"), newline="") as f:
+    committed = {(r["benchmark"], r["metric"]): r["value"] for r in csv.DictReader(f)
+                 if r["benchmark"].startswith(name + "_")}
+  per_seed = [r for r in rows if not r[0].endswith("_6seeds")]
+  assert len(per_seed) == len([k for k in committed if not k[0].endswith("_6seeds")]) == 6 * 6
+  for bench, n, metric, value in per_seed:
+    assert n == 256 and float(committed[(bench, metric)]) == pytest.approx(value, rel=1e-5), (bench, metric)
+  throughput = {m: v for b, _, m, v in rows if b.endswith("_6seeds")}
+  assert throughput["env_steps_per_s_all_seeds_median_chunk"] == pytest.approx(6 * 1000 / 2.0 * 0.5 + 6 * 2000 / 1.0 * 0.5)

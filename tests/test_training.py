@@ -185,6 +185,15 @@ def test_corrupt_checkpoint_and_policy_are_refused(full_run, tmp_path):
     fh.truncate(100)
   with pytest.raises(checkpoint.CheckpointError, match="corrupt"):
     policy_lib.load_policy(os.path.join(d, "policy_final"))
+  # A policy.json edited to an unknown network precision is refused, not traced.
+  meta_path = os.path.join(d, "policy_best", "policy.json")
+  with open(meta_path) as fh:
+    meta = json.load(fh)
+  assert meta["network_precision"] == ""
+  with open(meta_path, "w") as fh:
+    json.dump({**meta, "network_precision": "fp8"}, fh)
+  with pytest.raises(checkpoint.CheckpointError, match="unknown network_precision 'fp8'"):
+    policy_lib.load_policy(os.path.join(d, "policy_best"))
   # A checkpoint restored into another run's state shape is refused by the manifest check.
   other = Trainer(tiny_config(tactile=True), CaptureEnv(tiny_config(tactile=True).env))
   with pytest.raises(checkpoint.CheckpointError, match="another config"):

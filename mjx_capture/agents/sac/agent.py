@@ -6,7 +6,7 @@ import jax.numpy as jnp
 
 from mjx_capture.agents.base import Agent
 from mjx_capture.agents.sac import losses, networks
-from mjx_capture.agents.sac.config import SACConfig
+from mjx_capture.agents.sac.config import NETWORK_PRECISIONS, SACConfig
 
 
 def make_agent(cfg: SACConfig, obs_size: int, action_size: int) -> Agent:
@@ -20,19 +20,25 @@ def make_agent(cfg: SACConfig, obs_size: int, action_size: int) -> Agent:
       # With actor_ema, evaluation and export use the average; exploration the current actor.
       policy_params=lambda state: state.actor_params if state.ema_actor_params is None else state.ema_actor_params,
       behaviour_params=lambda state: state.actor_params,
-      policy_meta={"agent": cfg.name, "action_size": action_size, "actor_hidden": list(cfg.actor_hidden)},
+      policy_meta={"agent": cfg.name, "action_size": action_size, "actor_hidden": list(cfg.actor_hidden),
+                   "network_precision": cfg.network_precision},
   )
 
 
 def inference(meta: dict):
-  """(init_params(key, obs_size), act(params, obs)) of an exported SAC policy's actor."""
+  """(init_params(key, obs_size), act(params, obs)) of an exported SAC policy's actor, at the
+  matrix precision it was trained with (policies from before the field: the process default)."""
   actor = networks.Actor(meta["action_size"], tuple(meta["actor_hidden"]))
+  precision = str(meta.get("network_precision", ""))
+  if precision not in NETWORK_PRECISIONS:
+    raise ValueError(f"unknown network_precision {precision!r}")
 
   def init_params(key, obs_size: int):
     return actor.init(key, jnp.zeros((1, obs_size)))
 
   def act(params, obs):
-    mean, _ = actor.apply(params, obs)
+    with losses.precision_context(precision):
+      mean, _ = actor.apply(params, obs)
     return networks.deterministic_action(mean)
 
   return init_params, act

@@ -8,6 +8,9 @@ from typing import ClassVar
 from mjx_capture.agents.config import AgentConfig
 from mjx_capture.validation import check
 
+NETWORK_PRECISIONS = ("", "default", "high", "highest")
+"""SACConfig.network_precision's values: "" (the process default) or a jax matmul precision."""
+
 
 @dataclasses.dataclass(frozen=True)
 class SACConfig(AgentConfig):
@@ -42,7 +45,7 @@ class SACConfig(AgentConfig):
   updates, then stay there (late updates refine instead of re-learning)."""
   lr_final_fraction: float = 0.1
   """Where the cosine decay of the learning rates ends, as a fraction of each start value."""
-  network_precision: str = dataclasses.field(default="", metadata={"choices": ("", "default", "high", "highest")})
+  network_precision: str = dataclasses.field(default="", metadata={"choices": NETWORK_PRECISIONS})
   """Matrix-product precision of the actor and critics (their updates and actions): "" = the
   process default (JAX_DEFAULT_MATMUL_PRECISION, which our GPU runs set to highest for MJX's
   contact maths); "default" lets the GPU use TF32 in the networks alone (H200: 5,738 vs 4,015

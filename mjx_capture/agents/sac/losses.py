@@ -107,9 +107,12 @@ def make_losses(cfg: SACConfig, nets: Networks) -> tuple[Callable, Callable, Cal
 
 def precision(cfg: SACConfig):
   """The context the networks are traced in (SACConfig.network_precision)."""
-  if not cfg.network_precision:
-    return contextlib.nullcontext()
-  return jax.default_matmul_precision(cfg.network_precision)
+  return precision_context(cfg.network_precision)
+
+
+def precision_context(name: str):
+  """jax.default_matmul_precision(name), or no change for "" (the process default)."""
+  return jax.default_matmul_precision(name) if name else contextlib.nullcontext()
 
 
 def make_update(cfg: SACConfig, nets: Networks) -> Callable:
@@ -151,7 +154,7 @@ def make_update(cfg: SACConfig, nets: Networks) -> Callable:
   return update
 
 
-def make_policy(nets: Networks, deterministic: bool, cfg: SACConfig = SACConfig()) -> Callable:
+def make_policy(nets: Networks, deterministic: bool, cfg: SACConfig) -> Callable:
   """policy(actor_params, obs, key) -> action in [-1, 1]."""
 
   def policy(actor_params, obs, key):
