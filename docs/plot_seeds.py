@@ -3,6 +3,9 @@ one colour per run (agent), the mean over seeds as a line and the band from the 
 seed; the periodic deterministic evaluations (dots) and training success (thin line).
 
   python docs/plot_seeds.py results/gpu/tactile results/gpu/no_tactile --out docs/gpu_curves.png
+
+A run with a blind arm (TrainConfig.blind_touch_seeds) is drawn as two runs, its tactile seeds
+and its blind ones; `--labels` names each folder's runs in the legend.
 """
 
 from __future__ import annotations
@@ -27,18 +30,24 @@ def _rows(folder: str) -> list[dict]:
   if os.path.exists(old):
     with open(old) as f:
       return list(csv.DictReader(f))
-  with open(os.path.join(folder, "train.csv")) as f:
-    rows = list(csv.DictReader(f))
   with open(os.path.join(folder, "eval.csv")) as f:
-    evals = {(r.get("seed", "0"), r["env_steps"]): r["success_rate"] for r in csv.DictReader(f)}
+    eval_rows = list(csv.DictReader(f))
+  evals = {(r.get("seed", "0"), r["env_steps"]): r["success_rate"] for r in eval_rows}
+  train = os.path.join(folder, "train.csv")
+  if not os.path.exists(train):  # a device call that kept only eval.csv: no training success
+    return [{"seed": r.get("seed", "0"), "env_steps": r["env_steps"], "wall_s": r["wall_s"],
+             "success": "", "eval_success": r["success_rate"]} for r in eval_rows]
+  with open(train) as f:
+    rows = list(csv.DictReader(f))
   for r in rows:
     r.setdefault("seed", "0")
     r["eval_success"] = evals.get((r["seed"], r["env_steps"]), "")
   return rows
 
 
-def load_run(folder: str) -> dict:
-  """Per-chunk arrays of shape (seeds, chunks) of a seeds run, plus its config."""
+def load_runs(folder: str) -> list[dict]:
+  """Per-chunk arrays of shape (seeds, chunks) of a seeds run, plus its config: one run, or two
+  (tactile seeds, then blind ones) where the run has a blind arm."""
   with open(os.path.join(folder, "config.json")) as f:
     cfg = json.load(f)
   if "run" not in cfg:  # a run folder's config.json is the RunConfig itself
@@ -47,19 +56,27 @@ def load_run(folder: str) -> dict:
   if not rows:
     raise SystemExit(f"{folder} has no training rows")
   seeds = sorted({int(r["seed"]) for r in rows})
-  by_seed = [[r for r in rows if int(r["seed"]) == s] for s in seeds]
-  n = min(len(b) for b in by_seed)
+  blind = int(cfg["run"]["train"].get("blind_touch_seeds", 0))
+  arms = [(seeds[:len(seeds) - blind], False), (seeds[len(seeds) - blind:], True)]
+  runs = []
+  for arm, is_blind in arms:
+    if not arm:
+      continue
+    by_seed = [[r for r in rows if int(r["seed"]) == s] for s in arm]
+    n = min(len(b) for b in by_seed)
 
-  def col(name):  # '' (no evaluation in that chunk) -> NaN
-    return np.array([[float(r[name] or "nan") for r in b[:n]] for b in by_seed])
+    def col(name, by_seed=by_seed, n=n):  # '' (no evaluation in that chunk) -> NaN
+      return np.array([[float(r[name] or "nan") for r in b[:n]] for b in by_seed])
 
-  return {"cfg": cfg, "steps": col("env_steps")[0], "wall": col("wall_s")[0],
-          "train": col("success"), "eval": col("eval_success")}
+    runs.append({"cfg": cfg, "seeds": len(arm), "blind": is_blind, "steps": col("env_steps")[0],
+                 "wall": col("wall_s")[0], "train": col("success"), "eval": col("eval_success")})
+  return runs
 
 
 def label(run: dict) -> str:
   tactile = run["cfg"]["run"]["env"]["tactile"]
-  return f"{'tactile (40-D)' if tactile else 'no tactile (39-D)'}, {run['cfg']['seeds']} seeds"
+  agent = ("blind (40-D, touch held at 0)" if run["blind"] else "tactile (40-D)") if tactile else "no tactile (39-D)"
+  return f"{agent}, {run['seeds']} seeds"
 
 
 def main():
@@ -68,17 +85,22 @@ def main():
   p.add_argument("--out", required=True, help="PNG to write")
   p.add_argument("--threshold", type=float, default=0.91)
   p.add_argument("--title", default="")
+  p.add_argument("--labels", nargs="*", default=[], help="a legend prefix per folder (e.g. the preset)")
   a = p.parse_args()
+  if a.labels and len(a.labels) != len(a.runs):
+    p.error(f"--labels needs one label per folder ({len(a.runs)}), got {len(a.labels)}")
   fig, axes = plt.subplots(1, 2, figsize=(11, 3.9), sharey=True)
-  for i, folder in enumerate(a.runs):
-    run, c = load_run(folder), f"C{i}"
+  runs = [(run, a.labels[i] if a.labels else "") for i, folder in enumerate(a.runs) for run in load_runs(folder)]
+  for i, (run, prefix) in enumerate(runs):
+    c = f"C{i}"
     ev = ~np.isnan(run["eval"][0])
     for ax, x in ((axes[0], run["steps"] / 1e6), (axes[1], run["wall"] / 60)):
       tr = ~np.isnan(run["train"]).any(0)  # chunks in which every seed finished episodes
-      ax.plot(x[tr], run["train"][:, tr].mean(0), color=c, lw=0.8, alpha=0.5)
+      if tr.any():
+        ax.plot(x[tr], run["train"][:, tr].mean(0), color=c, lw=0.8, alpha=0.5)
       e = run["eval"][:, ev]
       ax.fill_between(x[ev], e.min(0), e.max(0), color=c, alpha=0.2)
-      ax.plot(x[ev], e.mean(0), color=c, marker="o", ms=3, label=label(run))
+      ax.plot(x[ev], e.mean(0), color=c, marker="o", ms=3, label=(f"{prefix}: " if prefix else "") + label(run))
   for ax, xl in ((axes[0], "env steps per seed (millions)"), (axes[1], "wall-clock (minutes, compile included)")):
     ax.axhline(a.threshold, color="k", ls=":", lw=0.8)
     ax.set_xlabel(xl)

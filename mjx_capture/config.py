@@ -359,6 +359,15 @@ class RunConfig:
                train=_from_dict(TrainConfig, d.get("train", {})))
 
 
+# One H100, wall-clock to a high success rate (bench/RESULTS.md, "Learning on the GPU"): the
+# `cpu` preset's recipe, which learned fastest per update on the CPU, at the paper's batch and
+# 8x the envs; UTD 1/16 keeps updates, not physics, the bottleneck (16 updates per env step).
+_GPU: dict[str, dict[str, Any]] = {
+    "agent": {"name": "sac", "batch_size": 1024, "obs_norm": True, "critic_layer_norm": True,
+              "utd": 1 / 16, "learning_starts": 10_000},
+    "train": {"num_envs": 256, "total_steps": 50_000_000, "iters_per_chunk": 50,
+              "eval_every": 500_000, "eval_episodes": 256, "checkpoint_every": 5_000_000}}
+
 # Named presets. Each documents where its numbers come from.
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # Paper Table I, SB3 defaults for what the table omits.
@@ -371,13 +380,15 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
              "train": {"num_envs": 2048, "total_steps": 50_000_000, "iters_per_chunk": 50,
                        "eval_every": 2_000_000, "eval_episodes": 1000,
                        "checkpoint_every": 10_000_000}},
-    # One H100, wall-clock to a high success rate (bench/RESULTS.md, "Learning on the GPU"): the
-    # `cpu` preset's recipe, which learned fastest per update on the CPU, at the paper's batch and
-    # 8x the envs; UTD 1/16 keeps updates, not physics, the bottleneck (16 updates per env step).
-    "gpu": {"agent": {"name": "sac", "batch_size": 1024, "obs_norm": True, "critic_layer_norm": True,
-                    "utd": 1 / 16, "learning_starts": 10_000},
-            "train": {"num_envs": 256, "total_steps": 50_000_000, "iters_per_chunk": 50,
-                      "eval_every": 500_000, "eval_episodes": 256, "checkpoint_every": 5_000_000}},
+    "gpu": _GPU,
+    # The `gpu` preset looking further ahead, with TF32 networks (issue 15; bench/RESULTS.md,
+    # "Past the plateau"): gamma 0.995 (a ~200-step horizon, the success rule's hold) and 3-step
+    # returns carry a lost hold's cost back; on one H100, 6 seeds of 400 s reach 0.950-0.978 on
+    # 2000 held-out episodes against the `gpu` preset's 0.89-0.95. TF32 only in the networks
+    # (the physics keeps the process's precision): 3 seeds at 90k env steps/s on an H100,
+    # learning as the fp32 networks did at the same steps.
+    "gpu_horizon": {"agent": {**_GPU["agent"], "gamma": 0.995, "n_step": 3, "network_precision": "default"},
+                    "train": _GPU["train"]},
     # A run that fits about ten minutes of this project's 2-core CPU (README's first command).
     "cpu": {"agent": {"name": "sac", "batch_size": 256, "buffer_size": 200_000, "obs_norm": True,
                     "critic_layer_norm": True, "utd": 1 / 16, "learning_starts": 5_000},

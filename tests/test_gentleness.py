@@ -27,7 +27,9 @@ def test_peak_touch_is_the_largest_touch_reading_of_each_episode():
   from mjx_capture import policy as policy_lib
 
   root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-  pol = policy_lib.load_policy(os.path.join(root, "policies", "tactile"))
+  # Session 3's tactile policy, which touches in about 13% of episodes (the shipped one of
+  # session 8 in 2%: too few to find both kinds among 24).
+  pol = policy_lib.load_policy(os.path.join(root, "results", "gpu", "tactile", "seed1"))
   cfg = pol.env_cfg.replace(episode_length=300)
   per_ep, traj = evaluation.evaluate_policy(pol, cfg, 24, seed=5, record=True)[0]
   peak = np.asarray(per_ep["peak_touch"])

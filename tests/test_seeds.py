@@ -26,16 +26,24 @@ def tiny(seeds, **train):
 
 
 def test_seed_axis_equals_separate_runs():
-  """Seed i of a 2-seed program learns what a one-seed trainer started from fold_in(key, i) does."""
-  cfg2 = tiny(2)
+  """Seed i of a 2-seed program learns what a one-seed trainer started from fold_in(key, i) does,
+  a blind seed (TrainConfig.blind_touch_seeds, issue 16) included: seed 1 learns as a blind
+  one-seed run, and its replay never holds a touch reading."""
+  from mjx_capture.task import observation
+
+  cfg2 = tiny(2, blind_touch_seeds=1)
   env = CaptureEnv(cfg2.env)
   tr2 = Trainer(cfg2, env)
   ts2 = tr2.init()
   for _ in range(3):
     ts2, m2 = tr2.train_chunk(ts2)
   assert ts2.env_steps.shape == (2,) and m2["critic_loss"].shape == (2,)
-  tr1 = Trainer(tiny(1), env)
-  for i in range(2):
+  np.testing.assert_array_equal(np.asarray(ts2.touch_gain), [1.0, 0.0])
+  touch = next(e for e in observation.layout(cfg2.env.obs_mode, True) if e.name == "touch").start
+  assert np.all(np.asarray(ts2.buffer.data.obs)[1, :, touch] == 0)
+  assert np.all(np.asarray(ts2.buffer.data.next_obs)[1, :, touch] == 0)
+  for i, one_seed in ((0, tiny(1)), (1, tiny(1, blind_touch_seeds=1))):
+    tr1 = Trainer(one_seed, env)
     ts1 = tr1.init(jax.random.fold_in(jax.random.PRNGKey(0), i))
     for _ in range(3):
       ts1, _ = tr1.train_chunk(ts1)
@@ -47,17 +55,28 @@ def test_seed_axis_equals_separate_runs():
 
 @pytest.mark.slow
 def test_multi_seed_run_logs_exports_resumes_and_scores_held_out(tmp_path):
+  """A 2-seed run (its second seed blind, TrainConfig.blind_touch_seeds) logs, exports, scores
+  held-out episodes and resumes like a one-seed run; only the blind seed's policy ignores touch."""
+  from mjx_capture.task import observation
+
   full = str(tmp_path / "full")
-  summaries = loop.train(tiny(2, heldout_episodes=6), full, progress=False)
+  cfg = tiny(2, heldout_episodes=6, blind_touch_seeds=1)
+  summaries = loop.train(cfg, full, progress=False)
   assert len(summaries) == 2 and all(s["episodes"] == 4 for s in summaries)
   with open(os.path.join(full, "train.csv")) as f:
     rows = list(csv.DictReader(f))
   assert [(r["seed"], int(r["env_steps"])) for r in rows] == [(s, n) for n in (100, 200, 300) for s in "01"]
   with open(os.path.join(full, "eval.csv")) as f:
     assert sorted({r["seed"] for r in csv.DictReader(f)}) == ["0", "1"]
-  for i in range(2):
-    meta = policy_lib.load_policy(os.path.join(full, f"seed{i}", "policy_final")).meta
-    assert meta["seed_index"] == i and meta["trained_env_steps"] == 300
+  touch = next(e for e in observation.layout(cfg.env.obs_mode, True) if e.name == "touch").start
+  obs = np.zeros((2, observation.size(cfg.env.obs_mode, True)), np.float32)
+  obs[1, touch] = 500.0  # a hard contact
+  for i, gain in ((0, 1.0), (1, 0.0)):
+    pol = policy_lib.load_policy(os.path.join(full, f"seed{i}", "policy_final"))
+    assert pol.meta["seed_index"] == i and pol.meta["trained_env_steps"] == 300
+    assert pol.meta.get("touch_input_gain", 1.0) == gain
+    a = np.asarray(pol.act(obs))
+    assert np.allclose(a[0], a[1]) == (gain == 0.0)  # only the blind policy ignores the reading
   with open(os.path.join(full, "final.json")) as f:
     final = json.load(f)
   assert final["final_episodes"] == 6 and len(final["seeds"]) == 2
@@ -67,15 +86,15 @@ def test_multi_seed_run_logs_exports_resumes_and_scores_held_out(tmp_path):
   train_seeds.add_crossings(full, threshold=0.0)
   rows = train_seeds.result_rows(full, "learning/tiny", 4)
   metrics = {(b, m) for b, _, m, _ in rows}
-  assert ("learning/tiny_seed1", "first_eval_ge_0_env_steps") in metrics
+  assert ("learning/tiny_blind_seed1", "first_eval_ge_0_env_steps") in metrics
   assert ("learning/tiny_2seeds", "env_steps_per_s_all_seeds_median_chunk") in metrics and len(rows) == 2 * 6 + 3
   # The run folder stands for its best seed's best policy.
   best = max(range(2), key=lambda i: (final["seeds"][i]["selection_eval_success"], -i))
   assert policy_lib.best_policy_dir(full) == os.path.join(full, f"seed{best}", "policy_best")
 
   stopped = str(tmp_path / "stopped")
-  loop.train(tiny(2, heldout_episodes=6), stopped, progress=False, max_chunks=1)
-  loop.train(tiny(2, heldout_episodes=6), stopped, resume=True, progress=False)
+  loop.train(cfg, stopped, progress=False, max_chunks=1)
+  loop.train(cfg, stopped, resume=True, progress=False)
   for i in range(2):
     a = policy_lib.load_policy(os.path.join(full, f"seed{i}", "policy_final")).params
     b = policy_lib.load_policy(os.path.join(stopped, f"seed{i}", "policy_final")).params
@@ -85,42 +104,6 @@ def test_multi_seed_run_logs_exports_resumes_and_scores_held_out(tmp_path):
     assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100, 100, 200, 200, 300, 300]
   with pytest.raises(loop.RunError, match="different configuration"):
     loop.train(tiny(3), stopped, resume=True, progress=False)
-
-
-@pytest.mark.slow
-def test_blind_arm_hides_touch_in_training_evaluation_and_export(tmp_path):
-  """TrainConfig.blind_touch_seeds (issue 16): in a 2-seed program with one blind seed, seed 1
-  learns exactly as a blind one-seed run; the blind seed's replay never holds a touch reading,
-  and its exported policy ignores touch while the tactile seed's does not."""
-  from mjx_capture.task import observation
-
-  cfg2 = tiny(2, blind_touch_seeds=1)
-  env = CaptureEnv(cfg2.env)
-  tr2 = Trainer(cfg2, env)
-  ts2 = tr2.init()
-  for _ in range(3):
-    ts2, _ = tr2.train_chunk(ts2)
-  np.testing.assert_array_equal(np.asarray(ts2.touch_gain), [1.0, 0.0])
-  touch = next(e for e in observation.layout(cfg2.env.obs_mode, True) if e.name == "touch").start
-  assert np.all(np.asarray(ts2.buffer.data.obs)[1, :, touch] == 0)
-  assert np.all(np.asarray(ts2.buffer.data.next_obs)[1, :, touch] == 0)
-  # The blind seed learns as a blind one-seed run (a tactile seed as a tactile run is
-  # test_seed_axis_equals_separate_runs).
-  tr1 = Trainer(tiny(1, blind_touch_seeds=1), env)
-  ts1 = tr1.init(jax.random.fold_in(jax.random.PRNGKey(0), 1))
-  for _ in range(3):
-    ts1, _ = tr1.train_chunk(ts1)
-  for a, b in zip(jax.tree.leaves(tr1.policy_params(ts1)), jax.tree.leaves(tr2.policy_params(ts2))):
-    np.testing.assert_allclose(np.asarray(a), np.asarray(b)[1], rtol=2e-4, atol=2e-5)
-  out = str(tmp_path / "arms")
-  loop.train(cfg2, out, progress=False)
-  obs = np.zeros((2, env.observation_size), np.float32)
-  obs[1, touch] = 500.0  # a hard contact
-  for i, gain in ((0, 1.0), (1, 0.0)):
-    pol = policy_lib.load_policy(os.path.join(out, f"seed{i}", "policy_final"))
-    assert pol.meta.get("touch_input_gain", 1.0) == gain
-    a = np.asarray(pol.act(obs))
-    assert np.allclose(a[0], a[1]) == (gain == 0.0)  # only the blind policy ignores the reading
 
 
 def test_blind_arm_needs_a_tactile_env():

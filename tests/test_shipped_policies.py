@@ -11,10 +11,11 @@ from mjx_capture.training import evaluation
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EPISODES, SEED = 64, 0
-# The documented rate is the policy's own 1000-episode evaluation (policy.json). Over 64 episodes
-# the rate has a binomial standard deviation of sqrt(p (1 - p) / 64): 0.029 at p = 0.945 (the
-# tactile policy), 0.029 at p = 0.942 (the non-tactile one); 3.5 of them, 0.10, leave room for
-# the CPU's numerics differing from the GPU's.
+# The documented rate is the policy's own held-out evaluation (policy.json: 2000 episodes for the
+# tactile policy, 1000 for the non-tactile one). Over 64 episodes the rate has a binomial standard
+# deviation of sqrt(p (1 - p) / 64): 0.021 at p = 0.972 (the tactile policy), 0.029 at p = 0.942
+# (the non-tactile one); 0.10, 3.5 to 4.8 of them, leaves room for the CPU's numerics differing
+# from the GPU's.
 MARGIN = 0.10
 
 

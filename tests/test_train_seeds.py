@@ -47,4 +47,5 @@ def test_blind_arm_seeds_are_named_in_the_rows(tmp_path):
   for bench, n, metric, value in per_seed:
     assert n == 256 and float(committed[(bench, metric)]) == pytest.approx(value, rel=1e-5), (bench, metric)
   throughput = {m: v for b, _, m, v in rows if b.endswith("_6seeds")}
-  assert throughput["env_steps_per_s_all_seeds_median_chunk"] == pytest.approx(6 * 1000 / 2.0 * 0.5 + 6 * 2000 / 1.0 * 0.5)
+  # chunks of 6 x 1000 steps in 2 s and 6 x 2000 in 1 s: the median of 3000 and 12000 steps/s
+  assert throughput["env_steps_per_s_all_seeds_median_chunk"] == pytest.approx(7500.0)
