@@ -55,6 +55,9 @@ def _define_flags():
   flags.DEFINE_integer("buffer_size", None, "Replay capacity per seed.")
   flags.DEFINE_multi_string("agent_set", [], "Another agent config field as name=JSON value, "
                             "repeatable: --agent_set=gamma=0.995 --agent_set=critic_hidden=[512,512].")
+  flags.DEFINE_multi_string("env_set", [], "An env config field as name=JSON value, repeatable; a "
+                            "nested section by dots: --env_set=randomization.obs_target_pos_bias=0.02 "
+                            "(issue 16's regimes).")
   flags.DEFINE_string("tag", "", "Suffix of the results rows' benchmark name (the variant's name).")
   flags.DEFINE_string("out", "runs/seeds", "Output folder (a run folder of train.py's format).")
   flags.DEFINE_bool("resume", False, "Continue the run in --out from its latest checkpoint.")
@@ -110,6 +113,18 @@ def _parse_overrides(items):
   return out
 
 
+def nested_overrides(items) -> dict:
+  """--env_set's name=JSON items as a nested mapping: a.b=1 -> {"a": {"b": 1}}."""
+  out = {}
+  for k, v in _parse_overrides(items).items():
+    *path, leaf = k.split(".")
+    node = out
+    for part in path:
+      node = node.setdefault(part, {})
+    node[leaf] = v
+  return out
+
+
 def first_crossings(out: str, threshold: float) -> list:
   """Per seed, (env steps, wall s) of the first periodic evaluation with success >= threshold."""
   with open(os.path.join(out, "eval.csv"), newline="") as f:
@@ -151,7 +166,8 @@ def main(_):
   agent = _parse_overrides(FLAGS.agent_set)
   agent.update({k: getattr(FLAGS, k) for k in ("batch_size", "utd", "learning_starts", "buffer_size")
               if getattr(FLAGS, k) is not None})
-  cfg = preset(FLAGS.preset, env={"tactile": FLAGS.tactile}, agent=agent, train=train)
+  cfg = preset(FLAGS.preset, env={**nested_overrides(FLAGS.env_set), "tactile": FLAGS.tactile}, agent=agent,
+               train=train)
   print(f"{FLAGS.seeds} seeds x {cfg.train.num_envs} envs, tactile={FLAGS.tactile}, "
         f"batch {cfg.agent.batch_size}, device {common.device_name()}", flush=True)
   loop.train(cfg, FLAGS.out, resume=FLAGS.resume,

@@ -49,3 +49,16 @@ def test_blind_arm_seeds_are_named_in_the_rows(tmp_path):
   throughput = {m: v for b, _, m, v in rows if b.endswith("_6seeds")}
   # chunks of 6 x 1000 steps in 2 s and 6 x 2000 in 1 s: the median of 3000 and 12000 steps/s
   assert throughput["env_steps_per_s_all_seeds_median_chunk"] == pytest.approx(7500.0)
+
+
+def test_env_set_builds_nested_env_overrides_that_the_preset_takes():
+  from mjx_capture.config import preset
+
+  env = train_seeds.nested_overrides(["randomization.obs_target_pos_bias=0.02", "episode_length=400",
+                                      "randomization.observe_target_velocity=false"])
+  assert env == {"randomization": {"obs_target_pos_bias": 0.02, "observe_target_velocity": False},
+                 "episode_length": 400}
+  cfg = preset("gpu_horizon", env={**env, "tactile": True})
+  assert cfg.env.randomization.obs_target_pos_bias == 0.02 and not cfg.env.randomization.observe_target_velocity
+  untouched = preset("gpu").env.randomization.obs_target_pos_noise
+  assert cfg.env.episode_length == 400 and cfg.env.randomization.obs_target_pos_noise == untouched
