@@ -96,6 +96,15 @@ def test_ablation_prints_the_gpu_study_from_its_files(executed):
   assert f"with touch {k_t / n_t:.3f} ({k_t}/{n_t}," in line, line
   assert f"without touch {k_n / n_n:.3f} ({k_n}/{n_n}," in line, line
   assert (f"{k_t / n_t:.3f}", f"{k_n / n_n:.3f}") == ("0.931", "0.925")
+  # A program with a blind arm (session 8) is one group holding both arms: seeds 0-2 with touch,
+  # 3-5 without, pooled from its final.json alone.
+  with open(os.path.join(ROOT, "results", "gpu_session8", "horizon_both", "tf32_horizon_both", "final.json")) as f:
+    seeds = json.load(f)["seeds"]
+  k = [round(s["success_rate"] * s["episodes"]) for s in seeds]
+  line = next(ln for ln in text.splitlines() if "(gpu_session8/horizon_both/tf32_horizon_both)" in ln
+              and "pooled success" in ln)
+  assert f"with touch {sum(k[:3]) / 6000:.3f} ({sum(k[:3])}/6000," in line, line
+  assert f"without touch {sum(k[3:]) / 6000:.3f} ({sum(k[3:])}/6000," in line, line
   # The peer runs hold one arm only: listed, and left out of every comparison.
   left_out = re.search(r"left out of every test \(one arm only\): (.*)", text).group(1)
   assert left_out != "none"
