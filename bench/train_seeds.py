@@ -77,10 +77,10 @@ def result_rows(out: str, name: str, num_envs: int) -> list:
   n_seeds, ep = len(final["seeds"]), final["final_episodes"]
   steps = [int(r["env_steps"]) for r in chunks]
   sps = [n_seeds * (b - a) / float(r["chunk_s"]) for a, b, r in zip([0] + steps, steps, chunks)]
-  blind = _blind_seeds(out)
+  train_cfg = _train_config(out)
   rows = []
   for i, s in enumerate(final["seeds"]):
-    b = f"{name}_{'blind_' if i >= n_seeds - blind else ''}seed{i}"
+    b = f"{name}_{'blind_' if train_cfg.is_blind(i) else ''}seed{i}"
     rows += [(b, num_envs, f"best_success_rate_{ep}ep_heldout", s["success_rate"]),
              (b, num_envs, f"last_success_rate_{ep}ep_heldout", s["last"]["success_rate"]),
              (b, num_envs, "best_selected_at_wall_s", round(s["selected_at_wall_s"], 1)),
@@ -95,13 +95,13 @@ def result_rows(out: str, name: str, num_envs: int) -> list:
                  (n, num_envs, "env_steps_per_s_all_seeds_median_chunk", float(np.median(sps)))]
 
 
-def _blind_seeds(out: str) -> int:
-  """TrainConfig.blind_touch_seeds of the run in `out` (0 for runs from before the field)."""
-  try:
-    with open(os.path.join(out, "config.json")) as f:
-      return int(json.load(f).get("train", {}).get("blind_touch_seeds", 0))
-  except (OSError, ValueError):
-    return 0
+def _train_config(out: str):
+  """The TrainConfig of the run in `out` (through RunConfig, so older runs get the defaults)."""
+  from mjx_capture.config import RunConfig
+
+  with open(os.path.join(out, "config.json")) as f:
+    raw = json.load(f)
+  return RunConfig.from_dict(raw.get("run", raw)).train
 
 
 def _parse_overrides(items):

@@ -21,6 +21,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from mjx_capture.config import RunConfig  # noqa: E402
+
 
 def _rows(folder: str) -> list[dict]:
   """Per seed and chunk: env steps, wall-clock, training success and the evaluation's success
@@ -56,8 +58,8 @@ def load_runs(folder: str) -> list[dict]:
   if not rows:
     raise SystemExit(f"{folder} has no training rows")
   seeds = sorted({int(r["seed"]) for r in rows})
-  blind = int(cfg["run"]["train"].get("blind_touch_seeds", 0))
-  arms = [(seeds[:len(seeds) - blind], False), (seeds[len(seeds) - blind:], True)]
+  train_cfg = RunConfig.from_dict(cfg["run"]).train
+  arms = [([s for s in seeds if not train_cfg.is_blind(s)], False), ([s for s in seeds if train_cfg.is_blind(s)], True)]
   runs = []
   for arm, is_blind in arms:
     if not arm:

@@ -282,6 +282,10 @@ class TrainConfig:
   parameters, gradients averaged by XLA's collectives; see mjx_capture/training/mesh.py). train.py
   uses every visible device unless --devices says otherwise."""
 
+  def is_blind(self, seed: int) -> bool:
+    """Whether seed `seed` of the program is of the blind arm (the last blind_touch_seeds)."""
+    return self.blind_touch_seeds > 0 and seed >= self.seeds - self.blind_touch_seeds
+
   def __post_init__(self):
     check(self.num_envs >= 1, f"num_envs must be >= 1, got {self.num_envs}")
     check(self.total_steps >= 1, f"total_steps must be >= 1, got {self.total_steps}")

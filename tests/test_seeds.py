@@ -113,3 +113,9 @@ def test_blind_arm_needs_a_tactile_env():
     preset("cpu", env={"tactile": False}, train={"seeds": 2, "blind_touch_seeds": 1})
   with pytest.raises(ConfigError, match="blind_touch_seeds must be in"):
     preset("cpu", env={"tactile": True}, train={"seeds": 2, "blind_touch_seeds": 3})
+
+
+def test_is_blind_names_the_last_seeds_only_when_there_is_a_blind_arm():
+  assert [preset("cpu", env={"tactile": True}, train={"seeds": 3, "blind_touch_seeds": 1}).train.is_blind(i)
+          for i in range(3)] == [False, False, True]
+  assert not any(preset("cpu", train={"seeds": 1}).train.is_blind(i) for i in range(3))  # older runs: none

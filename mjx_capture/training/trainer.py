@@ -131,8 +131,7 @@ class Trainer:
     self._init_jit = jax.jit(over_seeds(self.init_state), **init_out)
     self.train_chunk = jax.jit(over_seeds(self.chunk), donate_argnums=0, **chunk_out)
     self._evaluate = jax.jit(over_seeds(self.evaluate_one, in_axes=(0, 0, None, None, 0)), static_argnums=3)
-    blind = cfg.train.blind_touch_seeds
-    gains = jnp.asarray([1.0] * (self.seeds - blind) + [0.0] * blind, jnp.float32)
+    gains = jnp.asarray([0.0 if cfg.train.is_blind(i) else 1.0 for i in range(self.seeds)], jnp.float32)
     self.touch_gains = gains if self.seeds > 1 else gains[0]
 
   def touch_gain(self, seed: int) -> float:
