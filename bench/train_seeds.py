@@ -108,7 +108,10 @@ def _parse_overrides(items):
   out = {}
   for item in items:
     k, _, v = item.partition("=")
-    value = json.loads(v) if v not in ("true", "false") else v == "true"
+    try:
+      value = json.loads(v) if v not in ("true", "false") else v == "true"
+    except ValueError:
+      raise ValueError(f"{item!r}: the value after '=' must be JSON (a number, true/false, \"text\" or [a, b])") from None
     out[k] = tuple(value) if isinstance(value, list) else value
   return out
 
@@ -153,7 +156,7 @@ def add_crossings(out: str, threshold: float) -> dict:
 
 
 def main(_):
-  from mjx_capture.config import preset
+  from mjx_capture.config import ConfigError, preset
   from mjx_capture.training import loop
 
   train = {k: getattr(FLAGS, k) for k in ("num_envs", "total_steps") if getattr(FLAGS, k)}
@@ -166,8 +169,11 @@ def main(_):
   agent = _parse_overrides(FLAGS.agent_set)
   agent.update({k: getattr(FLAGS, k) for k in ("batch_size", "utd", "learning_starts", "buffer_size")
               if getattr(FLAGS, k) is not None})
-  cfg = preset(FLAGS.preset, env={**nested_overrides(FLAGS.env_set), "tactile": FLAGS.tactile}, agent=agent,
-               train=train)
+  try:
+    cfg = preset(FLAGS.preset, env={**nested_overrides(FLAGS.env_set), "tactile": FLAGS.tactile}, agent=agent,
+                 train=train)
+  except (ConfigError, ValueError) as e:  # a wrong --env_set/--agent_set name or value: one line
+    raise SystemExit(f"train_seeds.py: {e}") from None
   print(f"{FLAGS.seeds} seeds x {cfg.train.num_envs} envs, tactile={FLAGS.tactile}, "
         f"batch {cfg.agent.batch_size}, device {common.device_name()}", flush=True)
   loop.train(cfg, FLAGS.out, resume=FLAGS.resume,
