@@ -111,7 +111,7 @@ def _parse_overrides(items):
     try:
       value = json.loads(v) if v not in ("true", "false") else v == "true"
     except ValueError:
-      raise ValueError(f"{item!r}: the value after '=' must be JSON (a number, true/false, \"text\" or [a, b])") from None
+      raise ValueError(f"{item!r}: the value after = must be JSON (a number, true/false, \"text\", [a, b])") from None
     out[k] = tuple(value) if isinstance(value, list) else value
   return out
 
