@@ -393,6 +393,13 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # learning as the fp32 networks did at the same steps.
     "gpu_horizon": {"agent": {**_GPU["agent"], "gamma": 0.995, "n_step": 3, "network_precision": "default"},
                     "train": _GPU["train"]},
+    # `gpu_horizon` without its gamma (0.99 again: 3-step returns and TF32 networks only; issue 15,
+    # session 9, bench/RESULTS.md "Which part breaks spin"): on one H200, 3 seeds reach a periodic
+    # 0.95 at 161-179 s (2.0-2.6M steps) and 0.945-0.962 held-out in 235 s, and its policies keep
+    # 0.86-0.90 on targets spinning up to 5 deg/s, where every `gpu_horizon` policy falls to
+    # 0.23-0.37 (gamma 0.995 with 3-step returns; either alone keeps spin).
+    "gpu_nstep": {"agent": {**_GPU["agent"], "n_step": 3, "network_precision": "default"},
+                  "train": _GPU["train"]},
     # A run that fits about ten minutes of this project's 2-core CPU (README's first command).
     "cpu": {"agent": {"name": "sac", "batch_size": 256, "buffer_size": 200_000, "obs_norm": True,
                     "critic_layer_norm": True, "utd": 1 / 16, "learning_starts": 5_000},

@@ -109,3 +109,16 @@ def test_preset_overrides_nest_and_name_unknown_fields():
     preset("gpu", agent={"gammma": 0.9})
   with pytest.raises(ConfigError, match="seeds .* runs on one device"):
     preset("gpu", train={"seeds": 2, "devices": 2, "num_envs": 256})
+
+
+@pytest.mark.parametrize("name, changed", [
+    ("gpu_horizon", {"gamma": 0.995, "n_step": 3, "network_precision": "default"}),
+    ("gpu_nstep", {"n_step": 3, "network_precision": "default"}),
+])
+def test_gpu_variants_change_only_their_documented_learner_fields(name, changed):
+  # The task stays the task (issue 15): a variant of the `gpu` preset may change the learner only.
+  base, cfg = preset("gpu"), preset(name)
+  assert cfg.env == base.env and cfg.train == base.train
+  diff = {f.name: getattr(cfg.agent, f.name) for f in dataclasses.fields(cfg.agent)
+          if getattr(cfg.agent, f.name) != getattr(base.agent, f.name)}
+  assert diff == changed
