@@ -148,6 +148,10 @@ class EnvConfig:
 
   tactile: bool = False
   """Append the summed normal contact force on the gripper to the observation (40-D)."""
+  touch_trace_decay: float = 0.0
+  """Touch regime (issue 16): the observed touch is a leaky peak-hold of the summed normal force,
+  m_k = max(touch_k, decay * m_(k-1)), so a contact stays visible after it ends (0.98 per control
+  step: half-life 34 steps, 0.14 s). 0 = the instantaneous force (the paper). Needs tactile."""
   obs_mode: str = dataclasses.field(default="paper", metadata={"choices": OBS_MODES})
   """'paper': the reference's 39/40-D world-frame layout with Euler angles. 'rot6d': the same
   quantities with each Euler triple replaced by the first two rotation-matrix columns
@@ -183,6 +187,9 @@ class EnvConfig:
 
   def __post_init__(self):
     check(isinstance(self.tactile, bool), f"tactile must be a bool, got {self.tactile!r}")
+    check(0 <= self.touch_trace_decay < 1, f"touch_trace_decay must be in [0, 1), got {self.touch_trace_decay}")
+    check(self.tactile or self.touch_trace_decay == 0,
+          "touch_trace_decay needs tactile=true: a non-tactile agent observes no touch")
     check(self.obs_mode in OBS_MODES,
            f"unknown obs_mode {self.obs_mode!r}; choose one of {', '.join(OBS_MODES)}")
     check(self.timestep > 0 and math.isfinite(self.timestep),

@@ -89,3 +89,44 @@ def test_sensing_fields_are_validated():
                      ({"obs_target_rot_noise": -1.0}, "obs_target_rot_noise")):
     with pytest.raises(ConfigError, match=match):
       RandomizationConfig(**bad)
+
+
+def test_touch_trace_is_a_leaky_peak_hold_of_the_force():
+  """With touch_trace_decay the policy sees m_k = max(touch_k, decay * m_(k-1)): a contact stays
+  visible after the gripper has backed off; the force metrics stay the instantaneous force."""
+  decay = 0.8
+  env = CaptureEnv(EnvConfig(tactile=True, touch_trace_decay=decay, randomization=NOISE_FREE))
+  reset, step = jax.jit(env.reset), jax.jit(env.step)
+  s = reset(jax.random.PRNGKey(0))
+  ids, ps = env.scene.ids, s.pipeline_state
+  g = np.asarray(env.cfg.randomization.gripper_start_pos)
+  # Gripper unrotated at its start, the plate 2 mm into its palm (tests/test_contacts.py's "palm").
+  qpos = ps.qpos.at[ids.target_qpos:ids.target_qpos + 3].set(g + env.scene.capture_pos + np.array([0, -0.032, 0]))
+  qpos = qpos.at[ids.target_qpos + 3:ids.target_qpos + 7].set(jnp.array([1.0, 0, 0, 0]))
+  s = s.replace(pipeline_state=ps.replace(
+      qpos=qpos, qvel=jnp.zeros_like(ps.qvel),
+      mocap_pos=ps.mocap_pos.at[ids.mocap].set(g), mocap_quat=ps.mocap_quat.at[ids.mocap].set(jnp.array([1.0, 0, 0, 0]))))
+  back = jnp.array([0.0, -1.0, 0, 0, 0, 0])  # away from the plate, 6 mm per step
+  raw, seen = [], []
+  for a in [jnp.zeros(6)] * 3 + [back] * 8:
+    s = step(s, a)
+    raw.append(float(s.metrics["touch"]))
+    seen.append(float(_part(env, np.asarray(s.obs)[None], "touch")[0, 0]))
+  raw, seen = np.array(raw), np.array(seen)
+  assert raw[0] > 1.0 and np.all(raw[-4:] == 0), raw  # pressed, then clear of the plate
+  want, m = [], 0.0
+  for f in raw:
+    m = max(f, decay * m)
+    want.append(m)
+  np.testing.assert_allclose(seen, want, rtol=1e-5)
+  assert seen[-1] > 0  # still visible after contact ended
+  # Off (the default): the instantaneous force, nothing kept in the state.
+  plain = CaptureEnv(EnvConfig(tactile=True, randomization=NOISE_FREE))
+  assert "touch_trace" not in plain.reset(jax.random.PRNGKey(0)).info["sensing"]
+
+
+def test_touch_trace_is_validated():
+  with pytest.raises(ConfigError, match="touch_trace_decay must be in"):
+    EnvConfig(tactile=True, touch_trace_decay=1.0)
+  with pytest.raises(ConfigError, match="needs tactile=true"):
+    EnvConfig(tactile=False, touch_trace_decay=0.5)

@@ -127,13 +127,25 @@ class CaptureEnv(Env):
     return jnp.concatenate([t_pos, t_quat, t_lin, t_ang])
 
   def _sensing_memory(self, estimate) -> dict:
-    """What the delay and sample-and-hold keep at reset (info['sensing']); empty when both off."""
+    """What the delay, sample-and-hold and touch trace keep at reset (info['sensing']); empty
+    when all are off, so the default state is the paper's."""
     rc, out = self.cfg.randomization, {}
     if rc.obs_target_delay_steps > 0:
       out["history"] = jnp.tile(estimate, (rc.obs_target_delay_steps + 1, 1))  # oldest first
     if rc.obs_target_hold_steps > 1:
       out["held"] = estimate
+    if self.cfg.touch_trace_decay > 0:
+      out["touch_trace"] = jnp.zeros(())  # no contact at reset (see reset)
     return out
+
+  def _touch_seen(self, touch, memory: dict) -> tuple[jax.Array, dict]:
+    """(the touch reading the policy sees, the updated memory): the force itself, or its leaky
+    peak-hold (EnvConfig.touch_trace_decay)."""
+    decay = self.cfg.touch_trace_decay
+    if decay == 0:
+      return touch, memory
+    seen = jnp.maximum(touch, decay * memory["touch_trace"])
+    return seen, dict(memory, touch_trace=seen)
 
   def _sensed(self, estimate, memory: dict, step) -> tuple[jax.Array, dict]:
     """(the target state the policy sees at `step`, the updated memory): delayed, then held."""
@@ -243,7 +255,8 @@ class CaptureEnv(Env):
     truncated = (step >= cfg.episode_length) | bad
     estimate = self._target_estimate(k_obs, data, state.info["obs_bias"])
     seen, sensing = self._sensed(estimate, state.info["sensing"], step)
-    obs = self._observe(g_pos, g_quat, g_lin, g_ang, seen, touch)
+    touch_seen, sensing = self._touch_seen(touch, sensing)
+    obs = self._observe(g_pos, g_quat, g_lin, g_ang, seen, touch_seen)
 
     # Start from the incoming metrics so keys added by wrappers (brax's EpisodeWrapper) persist.
     metrics = dict(state.metrics)
