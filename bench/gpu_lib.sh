@@ -6,7 +6,7 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upg
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
 # MJX's contact and constraint maths need full-precision float32 (no TF32); the networks can ask
 # for less themselves (SACConfig.network_precision).
-export JAX_DEFAULT_MATMUL_PRECISION=highest
+export JAX_DEFAULT_MATMUL_PRECISION=${JAX_DEFAULT_MATMUL_PRECISION:-highest}
 BASE_XLA=--xla_gpu_triton_gemm_any=true
 export XLA_FLAGS=$BASE_XLA
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"; LOG=$OUT/log.txt; CSV=$OUT/results.csv
