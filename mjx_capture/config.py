@@ -408,8 +408,10 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "gpu_nstep": {"agent": {**_GPU["agent"], "n_step": 3, "network_precision": "default"},
                   "train": _GPU["train"]},
     # A run that fits about ten minutes of this project's 2-core CPU (README's first command).
+    # 3-step returns (issue 15, session 9): 0.813 and 0.819 on 1000 episodes (seeds 0 and 1,
+    # bench/RESULTS.md "Learning on the CPU") against 0.763 with 1-step returns, at no cost in time.
     "cpu": {"agent": {"name": "sac", "batch_size": 256, "buffer_size": 200_000, "obs_norm": True,
-                    "critic_layer_norm": True, "utd": 1 / 16, "learning_starts": 5_000},
+                    "critic_layer_norm": True, "utd": 1 / 16, "learning_starts": 5_000, "n_step": 3},
             "train": {"num_envs": 32, "total_steps": 600_000, "iters_per_chunk": 100,
                       "eval_every": 200_000, "eval_episodes": 256, "checkpoint_every": 200_000}},
 }

@@ -37,8 +37,9 @@ def train_cli(*args, **kw):
 
 def test_a_run_that_cannot_fit_is_refused_with_the_numbers(tmp_path):
   t0 = time.time()
-  r = train_cli("--preset=cpu", "--num_envs=40000000", "--buffer_size=40000000", f"--logdir={tmp_path / 'huge'}",
-                "--progress=false")
+  # n_step 1: the preset's 3-step returns would first refuse learning_starts < 3 x num_envs.
+  r = train_cli("--preset=cpu", "--num_envs=40000000", "--buffer_size=40000000", "--n_step=1",
+                f"--logdir={tmp_path / 'huge'}", "--progress=false")
   assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
   assert "needs about" in r.stderr and "GiB" in r.stderr and "lower --num_envs" in r.stderr
   assert not os.path.exists(tmp_path / "huge" / "checkpoints")
