@@ -251,7 +251,9 @@ def test_a_run_that_cannot_fit_is_refused_before_allocation():
   # is exactly its arrays.
   est = memory.estimate(tr)
   obs, act = tr.env.observation_size, tr.env.action_size
-  assert est["buffer"] == 10_000_000 * 4 * (2 * obs + act + 3) + 8
+  # obs, action, next obs, reward, discount, mask; n-step returns also keep each episode's end.
+  per_row = 2 * obs + act + 3 + (1 if big.agent.n_step > 1 else 0)
+  assert est["buffer"] == 10_000_000 * 4 * per_row + 8
   small = tiny_config()
   assert memory.check(Trainer(small, CaptureEnv(small.env)), device=Device()) == ""
 
