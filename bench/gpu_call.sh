@@ -20,8 +20,8 @@ secs_or_rest() {
 }
 nvidia-smi --query-gpu=name,memory.total,clocks.sm,clocks.max.sm,driver_version --format=csv | tee -a "$LOG"
 python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__)" 2>&1 | tee -a "$LOG"
-# Stages here run to their own limits (secs_or_rest), not gpu_lib's budget check: a plain run.
-run() { echo "+ $*" | tee -a "$LOG"; "$@" 2>&1 | filt | tee -a "$LOG"; }
+# Stages here run to their own limits (secs_or_rest), not to gpu_lib's `run` budget check.
+logged() { echo "+ $*" | tee -a "$LOG"; "$@" 2>&1 | filt | tee -a "$LOG"; }
 pack() { (cd /tmp/runs && tar czf "$OUT/.runs.tmp" --exclude=checkpoints --exclude='events.*' . 2>/dev/null \
           && mv "$OUT/.runs.tmp" "$OUT/runs.tar.gz"); }
 (while sleep 20; do pack; done) & PACKER=$!
@@ -78,31 +78,31 @@ for stage in "$@"; do
   echo "== stage $stage at $(date +%T)" | tee -a "$LOG"
   case $stage in
     bench) bench_all ;;
-    env) run python3 bench/env_throughput.py --num_envs 512,2048,8192,16384 --steps 200 --out "$OUT/results.csv" ;;
-    variants) run python3 bench/env_throughput.py --num_envs 8192 --steps 200 --variants --out "$OUT/results.csv" ;;
-    train) run python3 bench/train_throughput.py --num_envs 512,2048 --preset paper --iters 20 --out "$OUT/results.csv" ;;
-    scaling) run python3 bench/scaling.py --devices 1,2,4,8 --envs_per_device 4096 --out "$OUT/results.csv" ;;
+    env) logged python3 bench/env_throughput.py --num_envs 512,2048,8192,16384 --steps 200 --out "$OUT/results.csv" ;;
+    variants) logged python3 bench/env_throughput.py --num_envs 8192 --steps 200 --variants --out "$OUT/results.csv" ;;
+    train) logged python3 bench/train_throughput.py --num_envs 512,2048 --preset paper --iters 20 --out "$OUT/results.csv" ;;
+    scaling) logged python3 bench/scaling.py --devices 1,2,4,8 --envs_per_device 4096 --out "$OUT/results.csv" ;;
     cmdbuf)  # the latency-bound paper update loop, with and without XLA's CUDA graphs for loops
-      run python3 bench/train_throughput.py --num_envs 512 --preset paper --iters 20 --bare_env=false \
+      logged python3 bench/train_throughput.py --num_envs 512 --preset paper --iters 20 --bare_env=false \
         --out "$OUT/results.csv"
-      XLA_FLAGS="$XLA_FLAGS --xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL" run python3 \
+      XLA_FLAGS="$XLA_FLAGS --xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL" logged python3 \
         bench/train_throughput.py --num_envs 512 --preset paper --iters 20 --bare_env=false \
         --tag cmdbuf_while --out "$OUT/results.csv" ;;
-    trainfast) run python3 bench/train_throughput.py --num_envs 2048 --preset fast --iters 20 --out "$OUT/results.csv" ;;
+    trainfast) logged python3 bench/train_throughput.py --num_envs 2048 --preset fast --iters 20 --out "$OUT/results.csv" ;;
     run:*)  # run:NAME:SECONDS:extra,flags,comma,separated
       IFS=: read -r _ name secs extra <<< "$stage"; secs=$(secs_or_rest "$secs")
-      run python3 train.py --logdir=/tmp/runs/$name --time_limit_s=$secs ${extra//,/ } ;;
+      logged python3 train.py --logdir=/tmp/runs/$name --time_limit_s=$secs ${extra//,/ } ;;
     seeds:*)  # seeds:NAME:SECONDS:extra,flags  (bench/train_seeds.py, several seeds in one program)
       IFS=: read -r _ name secs extra <<< "$stage"; secs=$(secs_or_rest "$secs")
       mkdir -p /tmp/runs/$name
-      run python3 bench/train_seeds.py --out=/tmp/runs/$name --time_limit_s=$secs --results="$OUT/results.csv" ${extra//,/ } ;;
+      logged python3 bench/train_seeds.py --out=/tmp/runs/$name --time_limit_s=$secs --results="$OUT/results.csv" ${extra//,/ } ;;
     brax:*)  # brax:NAME:STEPS:extra,flags  (bench/brax_peer.py, the peer trainer)
       IFS=: read -r _ name steps extra <<< "$stage"
       mkdir -p /tmp/runs/$name
-      run python3 bench/brax_peer.py --out=/tmp/runs/$name --total_steps=$steps ${extra//,/ } ;;
+      logged python3 bench/brax_peer.py --out=/tmp/runs/$name --total_steps=$steps ${extra//,/ } ;;
     compare:*)  # compare:BRAXNAME:OURSNAME  (bench/peer_compare.py over two stages of this call)
       IFS=: read -r _ bname oname <<< "$stage"
-      run python3 bench/peer_compare.py --brax=/tmp/runs/$bname --ours=/tmp/runs/$oname --out="$OUT/results.csv" ;;
+      logged python3 bench/peer_compare.py --brax=/tmp/runs/$bname --ours=/tmp/runs/$oname --out="$OUT/results.csv" ;;
     *) echo "unknown stage $stage" | tee -a "$LOG" ;;
   esac
   cp "$LOG" /tmp/runs/log.txt; pack

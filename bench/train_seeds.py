@@ -100,8 +100,7 @@ def _train_config(out: str):
   from mjx_capture.config import RunConfig
 
   with open(os.path.join(out, "config.json")) as f:
-    raw = json.load(f)
-  return RunConfig.from_dict(raw.get("run", raw)).train
+    return RunConfig.from_saved(json.load(f)).train
 
 
 def _parse_overrides(items):

@@ -58,7 +58,7 @@ def load_runs(folder: str) -> list[dict]:
   if not rows:
     raise SystemExit(f"{folder} has no training rows")
   seeds = sorted({int(r["seed"]) for r in rows})
-  train_cfg = RunConfig.from_dict(cfg["run"]).train
+  train_cfg = RunConfig.from_saved(cfg).train
   arms = [([s for s in seeds if not train_cfg.is_blind(s)], False), ([s for s in seeds if train_cfg.is_blind(s)], True)]
   runs = []
   for arm, is_blind in arms:

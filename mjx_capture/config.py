@@ -353,6 +353,12 @@ class RunConfig:
     return d
 
   @classmethod
+  def from_saved(cls, d: Mapping[str, Any]) -> "RunConfig":
+    """A run folder's config.json: the RunConfig itself (training/loop.py), or, in the first seed
+    studies (results/gpu/), {"run": RunConfig, "command": ..., "device": ...}."""
+    return cls.from_dict(d.get("run", d) if isinstance(d, Mapping) else d)
+
+  @classmethod
   def from_dict(cls, d: Mapping[str, Any]) -> "RunConfig":
     if not isinstance(d, Mapping):
       raise ConfigError(f"RunConfig expects a mapping, got {type(d).__name__}")

@@ -101,9 +101,9 @@ def test_touch_trace_is_a_leaky_peak_hold_of_the_force():
   ids, ps = env.scene.ids, s.pipeline_state
   g = np.asarray(env.cfg.randomization.gripper_start_pos)
   # Gripper unrotated at its start, the plate 2 mm into its palm (tests/test_contacts.py's "palm").
-  qpos = ps.qpos.at[ids.target_qpos:ids.target_qpos + 3].set(g + env.scene.capture_pos + np.array([0, -0.032, 0]))
-  qpos = qpos.at[ids.target_qpos + 3:ids.target_qpos + 7].set(jnp.array([1.0, 0, 0, 0]))
   unrotated = jnp.array([1.0, 0, 0, 0])
+  qpos = ps.qpos.at[ids.target_qpos:ids.target_qpos + 3].set(g + env.scene.capture_pos + np.array([0, -0.032, 0]))
+  qpos = qpos.at[ids.target_qpos + 3:ids.target_qpos + 7].set(unrotated)
   s = s.replace(pipeline_state=ps.replace(
       qpos=qpos, qvel=jnp.zeros_like(ps.qvel),
       mocap_pos=ps.mocap_pos.at[ids.mocap].set(g), mocap_quat=ps.mocap_quat.at[ids.mocap].set(unrotated)))
