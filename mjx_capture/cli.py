@@ -14,6 +14,7 @@ import contextlib
 import dataclasses
 import inspect
 import io
+import os
 import sys
 import typing
 from typing import Any, Callable
@@ -82,12 +83,23 @@ def parse(argv: list[str], prog: str, doc: str = "") -> list[str]:
   return rest
 
 
-def guarded(main: Callable[[], int], prog: str, expected: tuple[type, ...]) -> None:
-  """Runs main; known error types become one-line messages (exit 2) instead of tracebacks."""
+def guarded(main: Callable[[], int], prog: str, expected: tuple[type, ...], end_at_once: bool = False) -> None:
+  """Runs main; known error types become one-line messages (exit 2) instead of tracebacks.
+
+  `end_at_once`: after the line the process ends without the interpreter's shutdown. A command
+  whose failure can leave background threads (orbax's checkpoint writers after a failed save)
+  needs it: such a thread that starts another thread during shutdown raises and prints a second
+  stderr block under the one line. The kernel still releases the run folder's lock.
+  """
   try:
     sys.exit(main())
   except (ConfigError,) + expected as e:
-    fail(str(e), prog)
+    if not end_at_once:
+      fail(str(e), prog)
+    print(f"{prog}: error: {e}", file=sys.stderr)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(EXIT_USAGE)
   except KeyboardInterrupt:
     print(f"{prog}: interrupted", file=sys.stderr)
     sys.exit(130)

@@ -115,4 +115,4 @@ def run(argv=None) -> None:
   define_flags()
   cli.parse(argv, PROG, __doc__)
   cli.quiet_mjx_import()
-  cli.guarded(main, PROG, (Refused, ValueError, OSError))
+  cli.guarded(main, PROG, (Refused, ValueError, OSError), end_at_once=True)
