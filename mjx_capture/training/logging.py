@@ -108,7 +108,8 @@ class Progress:
       return
     frac = min(1.0, steps / self.total)
     bar = "#" * int(24 * frac) + "-" * (24 - int(24 * frac))
-    eta = (self.total - steps) * len(rows) / sps if sps > 0 else math.inf  # sps: all seeds
+    # sps counts all seeds; the last chunk may overshoot the total (whole chunks only).
+    eta = max(0, self.total - steps) * len(rows) / sps if sps > 0 else math.inf
     succ = " ".join(_num(r.get("success", math.nan)) for r in rows)
     ev = "" if last_eval is None else " eval " + " ".join(f"{e:.2f}" for e in last_eval)
     terms = []
