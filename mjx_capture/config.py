@@ -152,6 +152,12 @@ class EnvConfig:
   """Touch regime (issue 16): the observed touch is a leaky peak-hold of the summed normal force,
   m_k = max(touch_k, decay * m_(k-1)), so a contact stays visible after it ends (0.98 per control
   step: half-life 34 steps, 0.14 s). 0 = the instantaneous force (the paper). Needs tactile."""
+  touch_per_link: bool = False
+  """Touch regime (issue 16): touch observed as the normal force on each of the 10 links (palm,
+  then each finger's proximal, middle and distal link; scene.LINK_TOUCH_SENSORS) instead of
+  their sum: 49 values instead of 40 in the 'paper' layout. Where the touch falls tells the
+  policy which way it pushes the target. The reward and the gentleness metrics keep the summed
+  force. Combines with touch_trace_decay (per link). Needs tactile."""
   obs_mode: str = dataclasses.field(default="paper", metadata={"choices": OBS_MODES})
   """'paper': the reference's 39/40-D world-frame layout with Euler angles. 'rot6d': the same
   quantities with each Euler triple replaced by the first two rotation-matrix columns
@@ -190,6 +196,8 @@ class EnvConfig:
     check(0 <= self.touch_trace_decay < 1, f"touch_trace_decay must be in [0, 1), got {self.touch_trace_decay}")
     check(self.tactile or self.touch_trace_decay == 0,
           "touch_trace_decay needs tactile=true: a non-tactile agent observes no touch")
+    check(self.tactile or not self.touch_per_link,
+          "touch_per_link needs tactile=true: a non-tactile agent observes no touch")
     check(self.obs_mode in OBS_MODES,
            f"unknown obs_mode {self.obs_mode!r}; choose one of {', '.join(OBS_MODES)}")
     check(self.timestep > 0 and math.isfinite(self.timestep),

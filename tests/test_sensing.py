@@ -35,7 +35,8 @@ def _rollout(rc, obs_mode="paper"):
 
 
 def _part(env, obs, name):
-  e = next(e for e in observation.layout(env.cfg.obs_mode, env.cfg.tactile) if e.name == name)
+  e = next(e for e in observation.layout(env.cfg.obs_mode, env.cfg.tactile, env.cfg.touch_per_link)
+           if e.name == name)
   return obs[:, e.start:e.stop]
 
 
@@ -91,22 +92,27 @@ def test_sensing_fields_are_validated():
       RandomizationConfig(**bad)
 
 
+def _pressed_into_palm(env):
+  """The plate 2 mm into the unrotated gripper's palm at its start (tests/test_contacts.py's
+  "palm"), and the jitted step."""
+  reset, step = jax.jit(env.reset), jax.jit(env.step)
+  s = reset(jax.random.PRNGKey(0))
+  ids, ps = env.scene.ids, s.pipeline_state
+  g = np.asarray(env.cfg.randomization.gripper_start_pos)
+  unrotated = jnp.array([1.0, 0, 0, 0])
+  qpos = ps.qpos.at[ids.target_qpos:ids.target_qpos + 3].set(g + env.scene.capture_pos + np.array([0, -0.032, 0]))
+  qpos = qpos.at[ids.target_qpos + 3:ids.target_qpos + 7].set(unrotated)
+  return s.replace(pipeline_state=ps.replace(
+      qpos=qpos, qvel=jnp.zeros_like(ps.qvel),
+      mocap_pos=ps.mocap_pos.at[ids.mocap].set(g), mocap_quat=ps.mocap_quat.at[ids.mocap].set(unrotated))), step
+
+
 def test_touch_trace_is_a_leaky_peak_hold_of_the_force():
   """With touch_trace_decay the policy sees m_k = max(touch_k, decay * m_(k-1)): a contact stays
   visible after the gripper has backed off; the force metrics stay the instantaneous force."""
   decay = 0.8
   env = CaptureEnv(EnvConfig(tactile=True, touch_trace_decay=decay, randomization=NOISE_FREE))
-  reset, step = jax.jit(env.reset), jax.jit(env.step)
-  s = reset(jax.random.PRNGKey(0))
-  ids, ps = env.scene.ids, s.pipeline_state
-  g = np.asarray(env.cfg.randomization.gripper_start_pos)
-  # Gripper unrotated at its start, the plate 2 mm into its palm (tests/test_contacts.py's "palm").
-  unrotated = jnp.array([1.0, 0, 0, 0])
-  qpos = ps.qpos.at[ids.target_qpos:ids.target_qpos + 3].set(g + env.scene.capture_pos + np.array([0, -0.032, 0]))
-  qpos = qpos.at[ids.target_qpos + 3:ids.target_qpos + 7].set(unrotated)
-  s = s.replace(pipeline_state=ps.replace(
-      qpos=qpos, qvel=jnp.zeros_like(ps.qvel),
-      mocap_pos=ps.mocap_pos.at[ids.mocap].set(g), mocap_quat=ps.mocap_quat.at[ids.mocap].set(unrotated)))
+  s, step = _pressed_into_palm(env)
   back = jnp.array([0.0, -1.0, 0, 0, 0, 0])  # away from the plate, 6 mm per step
   raw, seen = [], []
   for a in [jnp.zeros(6)] * 3 + [back] * 8:
@@ -126,8 +132,64 @@ def test_touch_trace_is_a_leaky_peak_hold_of_the_force():
   assert "touch_trace" not in plain.reset(jax.random.PRNGKey(0)).info["sensing"]
 
 
+def test_per_link_touch_observes_each_links_sensor():
+  """touch_per_link: the touch entry is the 10 link sensors in scene.LINK_TOUCH_SENSORS' order
+  (looked up here by name in the C model), a push into the palm shows on the palm alone, the
+  reward's touch stays the summed force, and a trace decays per link."""
+  import mujoco
+
+  from mjx_capture.task.scene import LINK_TOUCH_SENSORS
+
+  decay = 0.8
+  env = CaptureEnv(EnvConfig(tactile=True, touch_per_link=True, touch_trace_decay=decay, randomization=NOISE_FREE))
+  assert env.observation_size == observation.size("paper", True) + len(LINK_TOUCH_SENSORS) - 1 == 49
+  assert observation.layout("paper", True, True)[-1].stop - observation.layout("paper", True, True)[-1].start == 10
+  m = env.scene.mj_model
+  adr = [m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, n)] for n in LINK_TOUCH_SENSORS]
+  s, step = _pressed_into_palm(env)
+  assert np.all(_part(env, np.asarray(s.obs)[None], "touch") == 0)  # nothing felt at reset
+  back = jnp.array([0.0, -1.0, 0, 0, 0, 0])
+  m_want = np.zeros(len(adr))
+  for t, a in enumerate([jnp.zeros(6)] * 3 + [back] * 8):
+    s = step(s, a)
+    links = np.asarray(s.pipeline_state.sensordata)[adr]
+    m_want = np.maximum(links, decay * m_want)
+    np.testing.assert_allclose(_part(env, np.asarray(s.obs)[None], "touch")[0], m_want, rtol=1e-5, atol=1e-6)
+    total = float(s.pipeline_state.sensordata[env.scene.ids.total_touch_adr])
+    np.testing.assert_allclose(float(s.metrics["touch"]), total, rtol=1e-6)
+    if t == 0:
+      assert links[0] > 1.0 and np.all(links[1:] == 0), links  # the palm, no finger link
+  assert np.all(links == 0) and m_want[0] > 0  # clear of the plate, the palm's trace still shows
+  # A blind seed's touch gain holds all ten at 0.
+  blind = np.asarray(observation.scale_touch(np.asarray(s.obs)[None], 0.0, "paper"))
+  assert np.all(blind[0, 39:] == 0) and np.array_equal(blind[0, :39], np.asarray(s.obs)[:39])
+
+
 def test_touch_trace_is_validated():
   with pytest.raises(ConfigError, match="touch_trace_decay must be in"):
     EnvConfig(tactile=True, touch_trace_decay=1.0)
   with pytest.raises(ConfigError, match="needs tactile=true"):
     EnvConfig(tactile=False, touch_trace_decay=0.5)
+  with pytest.raises(ConfigError, match="touch_per_link needs tactile=true"):
+    EnvConfig(tactile=False, touch_per_link=True)
+
+
+def test_a_per_link_touch_run_trains_exports_and_evaluates(tmp_path):
+  """The 49-D agent end to end: trained, exported with its layout, loaded and evaluated."""
+  import os
+
+  from mjx_capture.config import preset
+  from mjx_capture.policy import load_policy
+  from mjx_capture.training import evaluation, loop
+
+  cfg = preset("cpu", env={"tactile": True, "touch_per_link": True},
+               agent={"learning_starts": 100, "batch_size": 32, "buffer_size": 1000,
+                      "actor_hidden": (32, 32), "critic_hidden": (32, 32)},
+               train={"num_envs": 4, "iters_per_chunk": 25, "total_steps": 200, "eval_episodes": 4,
+                      "eval_every": 200, "checkpoint_every": 200})
+  loop.train(cfg, str(tmp_path), progress=False)
+  policy = load_policy(os.path.join(str(tmp_path), "policy_final"))
+  assert policy.meta["obs_size"] == 49 and policy.meta["obs_layout"][-1] == ["touch", 39, 49]
+  per_ep, _ = evaluation.evaluate_policy(policy, policy.env_cfg, 2, seed=0)
+  s = evaluation.summarize(per_ep)
+  assert s["episodes"] == 2 and 0 <= s["success_rate"] <= 1 and np.isfinite(s["total"])

@@ -64,7 +64,7 @@ class CaptureEnv(Env):
         m.geom_conaffinity[ids.gripper_geoms] & m.geom_contype[ids.target_geom])
     if not pair.any():
       raise ValueError("the scene has no gripper-target collision pairs (check contype/conaffinity)")
-    self._obs_size = observation.size(cfg.obs_mode, cfg.tactile)
+    self._obs_size = observation.size(cfg.obs_mode, cfg.tactile, cfg.touch_per_link)
 
   # ------------------------------------------------------------------ brax Env interface
   @property
@@ -135,7 +135,8 @@ class CaptureEnv(Env):
     if rc.obs_target_hold_steps > 1:
       out["held"] = estimate
     if self.cfg.touch_trace_decay > 0:
-      out["touch_trace"] = jnp.zeros(())  # no contact at reset (see reset)
+      # No contact at reset (see reset); one trace per link with touch_per_link.
+      out["touch_trace"] = jnp.zeros(len(self.scene.ids.link_touch_adr) if self.cfg.touch_per_link else ())
     return out
 
   def _touch_seen(self, touch, memory: dict) -> tuple[jax.Array, dict]:
@@ -166,7 +167,7 @@ class CaptureEnv(Env):
     closest = geometry.closest_point_on_box(palm, t_pos, geometry.quat_to_mat(t_quat),
                                             jnp.asarray(self.scene.target_half_size)) - palm
     return observation.build(
-        self.cfg.obs_mode, self.cfg.tactile, gripper_pos=gripper_pos, gripper_quat=gripper_quat,
+        self.cfg.obs_mode, self.cfg.tactile, self.cfg.touch_per_link, gripper_pos=gripper_pos, gripper_quat=gripper_quat,
         gripper_linvel=gripper_linvel, gripper_angvel=gripper_angvel, target_pos=t_pos,
         target_quat=t_quat, target_linvel=t_lin, target_angvel=t_ang, closest_vec=closest,
         touch=touch)
@@ -194,7 +195,8 @@ class CaptureEnv(Env):
             if rc.obs_target_pos_bias > 0 else zero3)
     estimate = self._target_estimate(k_obs, data, bias)
     sensing = self._sensing_memory(estimate)
-    obs = self._observe(g_pos, p.gripper_quat, zero3, zero3, estimate, jnp.zeros(()))
+    no_touch = jnp.zeros(len(self.scene.ids.link_touch_adr) if self.cfg.touch_per_link else ())
+    obs = self._observe(g_pos, p.gripper_quat, zero3, zero3, estimate, no_touch)
     named = rewards.terms(self.reward_geometry, g_pos, p.gripper_quat, p.target_pos, p.target_quat,
                           jnp.zeros((), bool))
     streak = rewards.streak_init()
@@ -255,7 +257,8 @@ class CaptureEnv(Env):
     truncated = (step >= cfg.episode_length) | bad
     estimate = self._target_estimate(k_obs, data, state.info["obs_bias"])
     seen, sensing = self._sensed(estimate, state.info["sensing"], step)
-    touch_seen, sensing = self._touch_seen(touch, sensing)
+    felt = data.sensordata[ids.link_touch_adr] if cfg.touch_per_link else touch
+    touch_seen, sensing = self._touch_seen(felt, sensing)
     obs = self._observe(g_pos, g_quat, g_lin, g_ang, seen, touch_seen)
 
     # Start from the incoming metrics so keys added by wrappers (brax's EpisodeWrapper) persist.

@@ -1,7 +1,8 @@
 """The observation layout, in one table, and its builder.
 
-`layout(obs_mode, tactile)` lists (name, slice, meaning) for every index: the one place where the
-39/40-D paper layout (and the continuous `rot6d` variant) is defined. All vectors are in the world
+`layout(obs_mode, tactile, touch_per_link)` lists (name, slice, meaning) for every index: the one
+place where the 39/40-D paper layout (and the continuous `rot6d` variant, and the per-link touch
+variant) is defined. Touch, when observed, is always the last entry. All vectors are in the world
 (inertial) frame, as in the paper; angles in radians; no normalisation (the trainer may add it).
 """
 
@@ -13,6 +14,7 @@ import jax
 import jax.numpy as jnp
 
 from mjx_capture.task import geometry
+from mjx_capture.task.scene import LINK_TOUCH_SENSORS
 
 # (name, meaning). Orientation entries have 3 values (Euler) in 'paper' mode and 6 in 'rot6d'.
 _ENTRIES = (
@@ -44,8 +46,9 @@ class Entry(NamedTuple):
   meaning: str
 
 
-def layout(obs_mode: str, tactile: bool) -> tuple[Entry, ...]:
-  """Every observation entry with its index range; the last is the touch force if tactile."""
+def layout(obs_mode: str, tactile: bool, touch_per_link: bool = False) -> tuple[Entry, ...]:
+  """Every observation entry with its index range; the last is touch if tactile: the summed
+  normal force (1 value), or with `touch_per_link` each link's (EnvConfig.touch_per_link)."""
   out, i = [], 0
   for name, meaning in _ENTRIES:
     n = (6 if obs_mode == "rot6d" else 3) if name in _ROT else 3
@@ -53,32 +56,36 @@ def layout(obs_mode: str, tactile: bool) -> tuple[Entry, ...]:
       meaning = f"{meaning}: {_ROT_MEANING[obs_mode]}"
     out.append(Entry(name, i, i + n, meaning))
     i += n
-  if tactile:
+  if tactile and touch_per_link:
+    out.append(Entry("touch", i, i + len(LINK_TOUCH_SENSORS),
+                     f"normal contact force on each link, N (touch sensors {', '.join(LINK_TOUCH_SENSORS)})"))
+  elif tactile:
     out.append(Entry("touch", i, i + 1,
                      "summed normal contact force on the gripper, N (touch sensor)"))
   return tuple(out)
 
 
-def size(obs_mode: str, tactile: bool) -> int:
-  return layout(obs_mode, tactile)[-1].stop
+def size(obs_mode: str, tactile: bool, touch_per_link: bool = False) -> int:
+  return layout(obs_mode, tactile, touch_per_link)[-1].stop
 
 
 def scale_touch(obs, scale, obs_mode: str):
-  """A tactile observation (batch) with its touch entry multiplied by `scale` (0: blind to touch)."""
-  touch = next(e for e in layout(obs_mode, True) if e.name == "touch")
-  return jnp.asarray(obs).at[..., touch.start:touch.stop].multiply(scale)
+  """A tactile observation (batch) with its touch values multiplied by `scale` (0: blind to
+  touch). Touch is the last entry, whatever its width: everything after the non-tactile part."""
+  start = size(obs_mode, False)
+  return jnp.asarray(obs).at[..., start:].multiply(scale)
 
 
-def describe(obs_mode: str = "paper", tactile: bool = True) -> str:
+def describe(obs_mode: str = "paper", tactile: bool = True, touch_per_link: bool = False) -> str:
   """A printable index table (used in docs and `python -m mjx_capture.task.observation`)."""
   rows = [f"{'index':>7}  {'name':<15} meaning"]
-  for e in layout(obs_mode, tactile):
+  for e in layout(obs_mode, tactile, touch_per_link):
     idx = f"{e.start}" if e.stop - e.start == 1 else f"{e.start}-{e.stop - 1}"
     rows.append(f"{idx:>7}  {e.name:<15} {e.meaning}")
   return "\n".join(rows)
 
 
-def build(obs_mode: str, tactile: bool, *, gripper_pos, gripper_quat, gripper_linvel,
+def build(obs_mode: str, tactile: bool, touch_per_link: bool = False, *, gripper_pos, gripper_quat, gripper_linvel,
           gripper_angvel, target_pos, target_quat, target_linvel, target_angvel, closest_vec,
           touch) -> jax.Array:
   """The named parts, concatenated in `layout`'s order (single instance): the table above is the
@@ -98,9 +105,9 @@ def build(obs_mode: str, tactile: bool, *, gripper_pos, gripper_quat, gripper_li
       "rel_pos": target_pos - gripper_pos, "rel_rot": r_rot, "target_linvel": target_linvel,
       "target_angvel": target_angvel, "rel_linvel": target_linvel - gripper_linvel,
       "rel_angvel": target_angvel - gripper_angvel, "closest_vec": closest_vec,
-      "touch": jnp.reshape(touch, (1,)),
+      "touch": jnp.reshape(touch, (-1,)),
   }
-  entries = layout(obs_mode, tactile)
+  entries = layout(obs_mode, tactile, touch_per_link)
   for e in entries:
     if parts[e.name].shape != (e.stop - e.start,):
       raise ValueError(f"observation part {e.name!r} has shape {parts[e.name].shape}, "
@@ -112,3 +119,4 @@ if __name__ == "__main__":
   for mode in ("paper", "rot6d"):
     print(f"obs_mode={mode!r}, tactile=True ({size(mode, True)} values; {size(mode, False)} without touch)")
     print(describe(mode, True), end="\n\n")
+  print(f"touch_per_link=true: touch is {size('paper', True, True) - size('paper', False)} values")
