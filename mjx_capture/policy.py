@@ -42,7 +42,8 @@ def export_policy(directory: str, policy_params: Any, obs_stats: Any, env_cfg: E
       "obs_size": observation.size(env_cfg.obs_mode, env_cfg.tactile, env_cfg.touch_per_link),
       "tactile": env_cfg.tactile,
       "obs_mode": env_cfg.obs_mode,
-      "obs_layout": [[e.name, e.start, e.stop] for e in observation.layout(env_cfg.obs_mode, env_cfg.tactile, env_cfg.touch_per_link)],
+      "obs_layout": [[e.name, e.start, e.stop]
+                     for e in observation.layout(env_cfg.obs_mode, env_cfg.tactile, env_cfg.touch_per_link)],
       "obs_norm": obs_norm,
       "env": env_cfg.to_dict(),
       **(extra or {}),

@@ -167,8 +167,8 @@ class CaptureEnv(Env):
     closest = geometry.closest_point_on_box(palm, t_pos, geometry.quat_to_mat(t_quat),
                                             jnp.asarray(self.scene.target_half_size)) - palm
     return observation.build(
-        self.cfg.obs_mode, self.cfg.tactile, self.cfg.touch_per_link, gripper_pos=gripper_pos, gripper_quat=gripper_quat,
-        gripper_linvel=gripper_linvel, gripper_angvel=gripper_angvel, target_pos=t_pos,
+        self.cfg.obs_mode, self.cfg.tactile, self.cfg.touch_per_link, gripper_pos=gripper_pos,
+        gripper_quat=gripper_quat, gripper_linvel=gripper_linvel, gripper_angvel=gripper_angvel, target_pos=t_pos,
         target_quat=t_quat, target_linvel=t_lin, target_angvel=t_ang, closest_vec=closest,
         touch=touch)
 

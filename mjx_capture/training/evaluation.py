@@ -60,7 +60,8 @@ def evaluate_policy(policy, env_cfg, episodes: int, seed: int, record: bool = Fa
   if env.observation_size != policy.meta["obs_size"]:
     raise ValueError(f"policy expects {policy.meta['obs_size']}-D observations, env gives "
                      f"{env.observation_size}-D")
-  layout = [[e.name, e.start, e.stop] for e in observation.layout(env.cfg.obs_mode, env.cfg.tactile, env.cfg.touch_per_link)]
+  layout = [[e.name, e.start, e.stop]
+            for e in observation.layout(env.cfg.obs_mode, env.cfg.tactile, env.cfg.touch_per_link)]
   saved = policy.meta.get("obs_layout")
   if saved is not None and [list(x) for x in saved] != layout:
     raise ValueError("the policy was trained on another observation layout than this env's "
