@@ -1,5 +1,5 @@
-"""Issue 15's learner options against analytic answers: the cosine learning-rate decay and the
-exponential moving average of the actor."""
+"""Issue 15's learner options against analytic answers: the cosine learning-rate decay, the
+exponential moving average of the actor, n-step sampling, the distributional critic's projection."""
 
 import math
 
@@ -76,6 +76,48 @@ def test_lever_fields_are_validated_and_default_to_the_paper():
     SACConfig(lr_decay_updates=-1)
 
 
+def _c51_reference(probs, returns, support):
+  """The C51 projection as its paper writes it (Bellemare et al. 2017, Algorithm 1): floor and
+  ceil of each return's fractional atom index, one loop per sample and atom."""
+  v_min, v_max, k = support[0], support[-1], len(support)
+  dz = (v_max - v_min) / (k - 1)
+  out = np.zeros_like(probs)
+  for n in range(probs.shape[0]):
+    for j in range(k):
+      b = (min(max(returns[n, j], v_min), v_max) - v_min) / dz
+      lo, hi = int(np.floor(b)), int(np.ceil(b))
+      if lo == hi:
+        out[n, lo] += probs[n, j]
+      else:
+        out[n, lo] += probs[n, j] * (hi - b)
+        out[n, hi] += probs[n, j] * (b - lo)
+  return out
+
+
+def test_c51_projection_matches_the_papers_algorithm_keeps_mass_and_mean():
+  from mjx_capture.agents.sac import networks
+
+  rng = np.random.default_rng(0)
+  support = np.linspace(-2.0, 3.0, 11)
+  probs = rng.dirichlet(np.ones(11), size=64)
+  returns = rng.uniform(-3.0, 4.0, size=(64, 11))  # some beyond either end
+  returns[:8] = support[rng.integers(0, 11, size=(8, 11))]  # some exactly on atoms
+  got = np.asarray(networks.project(jnp.asarray(probs), jnp.asarray(returns), jnp.asarray(support)))
+  np.testing.assert_allclose(got, _c51_reference(probs, returns, support), atol=1e-6)
+  np.testing.assert_allclose(got.sum(-1), 1.0, atol=1e-6)
+  inside = rng.uniform(-2.0, 3.0, size=(64, 11))
+  got = np.asarray(networks.project(jnp.asarray(probs), jnp.asarray(inside), jnp.asarray(support)))
+  np.testing.assert_allclose(got @ support, np.sum(probs * inside, -1), atol=1e-5)  # the mean is kept
+
+
+def test_distributional_critic_fields_are_validated():
+  assert preset("paper").agent.critic_atoms == 0
+  with pytest.raises(ConfigError, match="critic_atoms"):
+    SACConfig(critic_atoms=1)
+  with pytest.raises(ConfigError, match="critic_v_min"):
+    SACConfig(critic_atoms=51, critic_v_min=5.0, critic_v_max=5.0)
+
+
 @pytest.mark.parametrize("groups", [1, 2])
 def test_nstep_sample_matches_a_numpy_reference_across_episode_ends_and_wraparound(groups):
   """sample_nstep against n-step returns computed in NumPy from the raw per-env streams: the
@@ -129,14 +171,16 @@ def test_nstep_one_equals_plain_sampling_and_the_config_guards_the_window():
 
 
 @pytest.mark.slow
-def test_nstep_trains_through_the_trainer():
-  """n_step = 3 in the real trainer: the buffer keeps episode ends, updates run, losses are finite."""
+@pytest.mark.parametrize("atoms", [0, 51])
+def test_nstep_trains_through_the_trainer(atoms):
+  """n_step = 3 in the real trainer (with a scalar and a distributional critic): the buffer keeps
+  episode ends, updates run, losses are finite."""
   from mjx_capture.task.env import CaptureEnv
   from mjx_capture.training.trainer import Trainer
 
   cfg = preset("cpu", env={"tactile": True, "episode_length": 30, "reward": {"success_steps": 10}},
                agent={"learning_starts": 48, "batch_size": 32, "buffer_size": 1000, "n_step": 3,
-                      "actor_hidden": (32, 32), "critic_hidden": (32, 32), "utd": 0.5},
+                      "actor_hidden": (32, 32), "critic_hidden": (32, 32), "utd": 0.5, "critic_atoms": atoms},
                train={"num_envs": 4, "iters_per_chunk": 40, "total_steps": 400})
   tr = Trainer(cfg, CaptureEnv(cfg.env))
   ts = tr.init()

@@ -32,8 +32,7 @@ def _fit(make_batch, steps=1500, obs_size=1, action_size=1, cfg=PROBE):
     return jax.lax.scan(f, state, jax.random.split(k1, steps))
 
   state, metrics = run(jax.random.PRNGKey(0))
-  q = lambda o, a: nets.critic.apply(state.critic_params, jnp.asarray(o, jnp.float32),
-                                      jnp.asarray(a, jnp.float32))
+  q = lambda o, a: nets.q(state.critic_params, jnp.asarray(o, jnp.float32), jnp.asarray(a, jnp.float32))
   return state, nets, q, metrics
 
 
@@ -72,6 +71,50 @@ def test_two_step_discounting():
   a = np.zeros((1, 1))
   np.testing.assert_allclose(np.asarray(q([[1.0]], a)), 1.0, atol=0.03)
   np.testing.assert_allclose(np.asarray(q([[0.0]], a)), PROBE.gamma, atol=0.04)
+
+
+# The distributional critic (SACConfig.critic_atoms) on the same probes: atoms 0.1 apart.
+DIST = SACConfig(**{**{f: getattr(PROBE, f) for f in ("actor_hidden", "critic_hidden", "actor_lr", "critic_lr",
+                                                       "alpha_lr", "init_alpha", "gamma", "tau", "batch_size",
+                                                       "buffer_size", "target_entropy")},
+                    "critic_atoms": 31, "critic_v_min": -1.0, "critic_v_max": 2.0})
+
+
+def test_distributional_two_step_discounting():
+  """The two-step probe with a C51 critic: its means are Q(1) = 1, Q(0) = gamma."""
+  def mk(k):
+    o = jax.random.bernoulli(k, 0.5, (256, 1)).astype(jnp.float32)
+    a = jax.random.uniform(jax.random.fold_in(k, 1), (256, 1), minval=-1)
+    first = o[:, 0] == 0
+    return _batch(o, a, jnp.where(first, 0.0, 1.0), jnp.ones_like(o), jnp.where(first, 1.0, 0.0))
+  _, _, q, _ = _fit(mk, steps=3000, cfg=DIST)
+  a = np.zeros((1, 1))
+  np.testing.assert_allclose(np.asarray(q([[1.0]], a)), 1.0, atol=0.03)
+  np.testing.assert_allclose(np.asarray(q([[0.0]], a)), PROBE.gamma, atol=0.04)
+
+
+def test_distributional_critic_learns_the_return_distribution_not_only_its_mean():
+  """A terminal reward of 1 with probability 0.3, else 0: each critic puts 0.7 on the atom at 0
+  and 0.3 on the atom at 1 (what a scalar critic cannot show), and its mean is 0.3. One step
+  from it (reward 0, discount gamma): 0.7 at 0 and 0.3 at gamma, which lies between atoms and
+  is split between its two neighbours."""
+  def mk(k):
+    o = jax.random.bernoulli(k, 0.5, (256, 1)).astype(jnp.float32)
+    a = jax.random.uniform(jax.random.fold_in(k, 1), (256, 1), minval=-1)
+    last = o[:, 0] == 1
+    r = jnp.where(last, jax.random.bernoulli(jax.random.fold_in(k, 2), 0.3, (256,)).astype(jnp.float32), 0.0)
+    return _batch(o, a, r, jnp.ones_like(o), jnp.where(last, 0.0, 1.0))
+  state, nets, q, _ = _fit(mk, steps=3000, cfg=DIST)
+  z = np.asarray(nets.support)
+  p = np.asarray(jax.nn.softmax(nets.critic.apply(state.critic_params, jnp.array([[1.0], [0.0]]),
+                                                  jnp.zeros((2, 1))), axis=-1))  # (2 critics, 2 states, K)
+  at = lambda v: int(np.argmin(np.abs(z - v)))
+  np.testing.assert_allclose(p[:, 0, at(0.0)], 0.7, atol=0.05)
+  np.testing.assert_allclose(p[:, 0, at(1.0)], 0.3, atol=0.05)
+  np.testing.assert_allclose(np.asarray(q([[1.0]], [[0.0]])), 0.3, atol=0.04)
+  np.testing.assert_allclose(np.asarray(q([[0.0]], [[0.0]])), 0.3 * PROBE.gamma, atol=0.04)
+  lo = at(0.9)  # gamma = 0.9 falls on an atom at spacing 0.1: all its mass there
+  np.testing.assert_allclose(p[:, 1, lo], 0.3, atol=0.05)
 
 
 def test_action_dependent_reward_and_policy_optimum():

@@ -50,6 +50,19 @@ class SACConfig(AgentConfig):
   process default (JAX_DEFAULT_MATMUL_PRECISION, which our GPU runs set to highest for MJX's
   contact maths); "default" lets the GPU use TF32 in the networks alone (H200: 5,738 vs 4,015
   updates/s at batch 1024, bench/RESULTS.md) while the physics keeps the process's precision."""
+  critic_atoms: int = 0
+  """0 = each twin critic outputs one Q value (the paper). > 1: a distributional critic (C51, as
+  FastTD3 and FastSAC use): each twin outputs a categorical distribution over this many evenly
+  spaced returns in [critic_v_min, critic_v_max], trained by cross-entropy towards the soft
+  Bellman target distribution projected onto those atoms (the twin whose target mean is lower
+  gives it, as clipped double Q); Q is the distribution's mean. A rare lost enclosure or contact
+  keeps its own mass instead of being averaged into one number (issue 15's failure analysis)."""
+  critic_v_min: float = -100.0
+  """Lowest atom of the distributional critic: this task's per-step reward is >= -1 (the contact
+  term), so returns at gamma 0.99 are >= -100. Targets outside the range are clipped onto it."""
+  critic_v_max: float = 300.0
+  """Highest atom: the per-step reward is <= 3 (distance, alignment, surrounding), so returns at
+  gamma 0.99 are <= 300 (raise it with gamma: 3 / (1 - gamma))."""
   actor_ema: float = 0.0
   """Evaluation and export act with an exponential moving average of the actor's parameters,
   ema <- actor_ema * ema + (1 - actor_ema) * actor after every update (started at the initial
@@ -64,4 +77,8 @@ class SACConfig(AgentConfig):
     check(self.lr_decay_updates >= 0, f"lr_decay_updates must be >= 0, got {self.lr_decay_updates}")
     check(0 <= self.lr_final_fraction <= 1, f"lr_final_fraction must be in [0, 1], got {self.lr_final_fraction}")
     check(0 <= self.actor_ema < 1, f"actor_ema must be in [0, 1), got {self.actor_ema}")
+    check(self.critic_atoms == 0 or self.critic_atoms >= 2,
+          f"critic_atoms must be 0 (a scalar critic) or >= 2, got {self.critic_atoms}")
+    check(self.critic_v_min < self.critic_v_max,
+          f"critic_v_min ({self.critic_v_min}) must be below critic_v_max ({self.critic_v_max})")
     check(all(h >= 1 for h in self.actor_hidden + self.critic_hidden), "hidden sizes must be >= 1")

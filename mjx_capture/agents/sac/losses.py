@@ -34,12 +34,22 @@ class SACState:
 
 
 class Networks:
-  """The actor and twin critic modules of a config (no parameters: those live in SACState)."""
+  """The actor and twin critic modules of a config (no parameters: those live in SACState), and
+  the distributional critic's atoms (SACConfig.critic_atoms; None for a scalar critic)."""
 
   def __init__(self, cfg: SACConfig, obs_size: int, action_size: int):
     self.obs_size, self.action_size = obs_size, action_size
     self.actor = networks.Actor(action_size, tuple(cfg.actor_hidden))
-    self.critic = networks.TwinCritic(tuple(cfg.critic_hidden), cfg.critic_layer_norm)
+    self.distributional = cfg.critic_atoms > 1
+    self.critic = networks.TwinCritic(tuple(cfg.critic_hidden), cfg.critic_layer_norm,
+                                      cfg.critic_atoms if self.distributional else 1)
+    self.support = (jnp.linspace(cfg.critic_v_min, cfg.critic_v_max, cfg.critic_atoms, dtype=jnp.float32)
+                    if self.distributional else None)
+
+  def q(self, critic_params, obs, action):
+    """Both critics' Q values, (2, B): the outputs, or the means of their distributions."""
+    out = self.critic.apply(critic_params, obs, action)
+    return jnp.sum(jax.nn.softmax(out, axis=-1) * self.support, axis=-1) if self.distributional else out
 
 
 def learning_rate(cfg: SACConfig, lr: float):
@@ -81,7 +91,24 @@ def make_losses(cfg: SACConfig, nets: Networks) -> tuple[Callable, Callable, Cal
     mean, log_std = actor.apply(actor_params, obs)
     return networks.sample_action(mean, log_std, key)
 
+  def distributional_critic_loss(critic_params, target_params, actor_params, alpha, batch: Transition, key):
+    next_a, next_logp = policy(actor_params, batch.next_obs, key)
+    p_next = jax.nn.softmax(critic.apply(target_params, batch.next_obs, next_a), axis=-1)  # (2, B, K)
+    z = nets.support
+    lower = jnp.sum(p_next[0] * z, -1) <= jnp.sum(p_next[1] * z, -1)  # clipped double Q, per sample
+    p_sel = jnp.where(lower[:, None], p_next[0], p_next[1])
+    # The soft return of each atom, r + gamma^n (z_j - alpha log pi(a'|s')), projected back onto z.
+    returns = batch.reward[:, None] + cfg.gamma * batch.discount[:, None] * (z - alpha * next_logp[:, None])
+    target = jax.lax.stop_gradient(networks.project(p_sel, returns, z))
+    logits = critic.apply(critic_params, batch.obs, batch.action)  # (2, B, K)
+    ce = -jnp.sum(target[None] * jax.nn.log_softmax(logits, axis=-1), axis=-1) * batch.mask[None]
+    loss = jnp.sum(jnp.mean(ce, axis=1))
+    q = jnp.sum(jax.nn.softmax(logits, axis=-1) * z, axis=-1)
+    return loss, {"critic_loss": loss, "q_mean": jnp.mean(q), "target_q": jnp.mean(jnp.sum(target * z, -1))}
+
   def critic_loss(critic_params, target_params, actor_params, alpha, batch: Transition, key):
+    if nets.distributional:
+      return distributional_critic_loss(critic_params, target_params, actor_params, alpha, batch, key)
     next_a, next_logp = policy(actor_params, batch.next_obs, key)
     q_next = jnp.min(critic.apply(target_params, batch.next_obs, next_a), axis=0)
     v_next = q_next - alpha * next_logp
@@ -94,7 +121,7 @@ def make_losses(cfg: SACConfig, nets: Networks) -> tuple[Callable, Callable, Cal
 
   def actor_loss(actor_params, critic_params, alpha, batch: Transition, key):
     a, logp = policy(actor_params, batch.obs, key)
-    q = jnp.min(critic.apply(critic_params, batch.obs, a), axis=0)
+    q = jnp.min(nets.q(critic_params, batch.obs, a), axis=0)
     loss = jnp.mean(alpha * logp - q)
     return loss, {"actor_loss": loss, "entropy": -jnp.mean(logp), "logp": logp}
 

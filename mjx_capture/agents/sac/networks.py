@@ -40,7 +40,8 @@ class Actor(nn.Module):
 
 
 class TwinCritic(nn.Module):
-  """(s, a) -> Q values of two independent critics, shape (2, ...).
+  """(s, a) -> Q values of two independent critics, shape (2, ...); with `out` > 1, each
+  critic's `out` logits of a distributional critic, shape (2, ..., out).
 
   The two critics are one ensemble: their parameters are stacked on a leading axis of 2 and
   applied by one vmapped MLP, so each layer is one batched matrix product instead of two (half
@@ -51,13 +52,15 @@ class TwinCritic(nn.Module):
 
   hidden: Sequence[int] = (256, 256)
   layer_norm: bool = False
+  out: int = 1
 
   @nn.compact
   def __call__(self, obs, action):
     x = jnp.concatenate([obs, action], axis=-1)
     ensemble = nn.vmap(MLP, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=None,
                        out_axes=0, axis_size=2)
-    return ensemble(self.hidden, 1, self.layer_norm, name="q")(x)[..., 0]
+    y = ensemble(self.hidden, self.out, self.layer_norm, name="q")(x)
+    return y[..., 0] if self.out == 1 else y
 
 
 class _SeparateTwins(nn.Module):
@@ -65,17 +68,30 @@ class _SeparateTwins(nn.Module):
 
   hidden: Sequence[int]
   layer_norm: bool
+  out: int
 
   @nn.compact
   def __call__(self, x):
-    return [MLP(self.hidden, 1, self.layer_norm, name=f"q{i}")(x) for i in range(2)]
+    return [MLP(self.hidden, self.out, self.layer_norm, name=f"q{i}")(x) for i in range(2)]
 
 
 def init_twins(critic: TwinCritic, key, obs, action):
   """TwinCritic parameters: q0 and q1 initialised as independent modules, stacked."""
   x = jnp.concatenate([obs, action], axis=-1)
-  sep = _SeparateTwins(tuple(critic.hidden), critic.layer_norm).init(key, x)["params"]
+  sep = _SeparateTwins(tuple(critic.hidden), critic.layer_norm, critic.out).init(key, x)["params"]
   return {"params": {"q": jax.tree.map(lambda a, b: jnp.stack([a, b]), sep["q0"], sep["q1"])}}
+
+
+def project(probs, returns, support):
+  """The categorical (C51) projection: the distribution putting `probs[..., j]` on `returns[...,
+  j]`, moved onto the evenly spaced `support` (K,) by splitting each mass between its two
+  neighbouring atoms in proportion to closeness; returns beyond the ends go to the end atoms.
+  Keeps total mass, and the mean where no return is clipped. probs, returns: (..., K)."""
+  v_min, v_max, k = support[0], support[-1], support.shape[0]
+  b = (jnp.clip(returns, v_min, v_max) - v_min) / ((v_max - v_min) / (k - 1))  # fractional atom index
+  # Atom i receives mass p_j * max(0, 1 - |b_j - i|): linear interpolation, exact at b_j = i.
+  w = jnp.clip(1.0 - jnp.abs(b[..., :, None] - jnp.arange(k, dtype=b.dtype)), 0.0, 1.0)
+  return jnp.einsum("...j,...ji->...i", probs, w)
 
 
 def sample_action(mean, log_std, key):
