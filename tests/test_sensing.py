@@ -174,6 +174,25 @@ def test_touch_trace_is_validated():
     EnvConfig(tactile=False, touch_per_link=True)
 
 
+def test_a_scene_without_the_link_sensors_loads_but_refuses_per_link_touch(tmp_path):
+  """Another scene (model_path) may lack the per-link sensors: it loads as before, and only
+  touch_per_link is refused, in one line naming the sensors it needs."""
+  import re
+
+  from mjx_capture.task import scene as scene_lib
+
+  xml = open(scene_lib.DEFAULT_MODEL).read()
+  fewer = re.sub(r'\s*<touch name="touch_f2_dist"[^>]*/>', "", xml)
+  assert fewer != xml
+  path = tmp_path / "scene.xml"
+  path.write_text(fewer)
+  sc = scene_lib.load_scene(EnvConfig(tactile=True, model_path=str(path)), mjx_impl=None)
+  assert len(sc.ids.link_touch_adr) == 9 and "touch_f2_dist" not in sc.ids.link_touch_names
+  with pytest.raises(ValueError, match="touch_per_link needs the touch sensors touch_palm, .*touch_f2_dist") as e:
+    scene_lib.load_scene(EnvConfig(tactile=True, touch_per_link=True, model_path=str(path)), mjx_impl=None)
+  assert "\n" not in str(e.value)
+
+
 def test_a_per_link_touch_run_trains_exports_and_evaluates(tmp_path):
   """The 49-D agent end to end: trained, exported with its layout, loaded and evaluated."""
   import os

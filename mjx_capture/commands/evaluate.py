@@ -92,7 +92,7 @@ def main() -> int:
   path = policy_lib.best_policy_dir(FLAGS.policy)
   policy = policy_lib.load_policy(path)
   if FLAGS.tactile is not None and (FLAGS.tactile == "true") != policy.meta["tactile"]:
-    want = "tactile (40-D)" if FLAGS.tactile == "true" else "non-tactile (39-D)"
+    want = "tactile" if FLAGS.tactile == "true" else "non-tactile"
     have = "tactile" if policy.meta["tactile"] else "non-tactile"
     raise ValueError(f"{FLAGS.policy} is a {have} policy ({policy.meta['obs_size']}-D observations); "
                      f"--tactile={FLAGS.tactile} asks for a {want} one")

@@ -29,8 +29,8 @@ FINGER_PREFIXES = ("f0_", "f1_", "f2_")
 TOTAL_TOUCH_SENSOR = "touch_gripper"
 # The per-link touch sensors, in the order of the per-link touch observation
 # (EnvConfig.touch_per_link): the palm, then each finger's proximal, middle and distal link.
-# observation.py sizes its layout from this list without loading the model; load_scene checks the
-# model against it.
+# observation.py sizes its layout from this list without loading the model; load_scene orders
+# the model's link sensors by it, and refuses touch_per_link for a scene without them.
 LINK_TOUCH_SENSORS = ("touch_palm",) + tuple(f"touch_f{i}_{link}" for i in range(3)
                                              for link in ("prox", "mid", "dist"))
 CAPTURE_SITE = "capture"
@@ -139,11 +139,12 @@ def load_scene(cfg: EnvConfig, mjx_impl: Optional[str] = "jax") -> Scene:
   touch = np.flatnonzero(m.sensor_type == mujoco.mjtSensor.mjSENS_TOUCH)
   total = name2id(mujoco.mjtObj.mjOBJ_SENSOR, TOTAL_TOUCH_SENSOR)
   links = [s for s in touch if s != total]
-  names = tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SENSOR, s) for s in links)
-  if sorted(names) != sorted(LINK_TOUCH_SENSORS):
-    raise ValueError(f"{path}: per-link touch sensors {', '.join(names)}; expected "
-                     f"{', '.join(LINK_TOUCH_SENSORS)} (scene.LINK_TOUCH_SENSORS)")
-  links = [links[names.index(n)] for n in LINK_TOUCH_SENSORS]
+  names = tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SENSOR, s) or f"<unnamed sensor {s}>" for s in links)
+  if sorted(names) == sorted(LINK_TOUCH_SENSORS):
+    links, names = [links[names.index(n)] for n in LINK_TOUCH_SENSORS], LINK_TOUCH_SENSORS
+  elif cfg.touch_per_link:  # another scene (model_path) may carry other link sensors otherwise
+    raise ValueError(f"{path}: touch_per_link needs the touch sensors {', '.join(LINK_TOUCH_SENSORS)} "
+                     f"(scene.LINK_TOUCH_SENSORS); this scene has {', '.join(names) or 'none'}")
   ids = SceneIds(
       gripper_body=gripper,
       target_body=target,
@@ -155,7 +156,7 @@ def load_scene(cfg: EnvConfig, mjx_impl: Optional[str] = "jax") -> Scene:
       finger_geoms=finger_geoms,
       total_touch_adr=int(m.sensor_adr[total]),
       link_touch_adr=np.array([m.sensor_adr[s] for s in links]),
-      link_touch_names=LINK_TOUCH_SENSORS,
+      link_touch_names=tuple(names),
   )
 
   # Finger hull in the gripper frame, from the rigid finger geometry (body-relative poses).

@@ -59,7 +59,10 @@ class SACConfig(AgentConfig):
   keeps its own mass instead of being averaged into one number (issue 15's failure analysis)."""
   critic_v_min: float = -100.0
   """Lowest atom of the distributional critic: this task's per-step reward is >= -1 (the contact
-  term), so returns at gamma 0.99 are >= -100. Targets outside the range are clipped onto it."""
+  term), so returns at gamma 0.99 are >= -100. Targets outside the range are clipped onto it:
+  SAC's soft targets also add -alpha log pi per step, which at the start (alpha 1, a wide
+  policy) exceeds the range until the temperature has fallen, in the first few thousand
+  updates."""
   critic_v_max: float = 300.0
   """Highest atom: the per-step reward is <= 3 (distance, alignment, surrounding), so returns at
   gamma 0.99 are <= 300 (raise it with gamma: 3 / (1 - gamma))."""
