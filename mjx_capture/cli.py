@@ -46,8 +46,13 @@ def xla_workarounds() -> None:
     os.environ["XLA_FLAGS"] = (flags_now + " " + _JAX010_CPU_FLAG).strip()
 
 
-def fail(msg: str, prog: str) -> None:
+def fail(msg: str, prog: str, end_at_once: bool = False) -> None:
+  """The one-line error and exit 2; `end_at_once` skips the interpreter's shutdown (guarded)."""
   print(f"{prog}: error: {msg}", file=sys.stderr)
+  if end_at_once:
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(EXIT_USAGE)
   sys.exit(EXIT_USAGE)
 
 
@@ -94,12 +99,7 @@ def guarded(main: Callable[[], int], prog: str, expected: tuple[type, ...], end_
   try:
     sys.exit(main())
   except (ConfigError,) + expected as e:
-    if not end_at_once:
-      fail(str(e), prog)
-    print(f"{prog}: error: {e}", file=sys.stderr)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(EXIT_USAGE)
+    fail(str(e), prog, end_at_once)
   except KeyboardInterrupt:
     print(f"{prog}: interrupted", file=sys.stderr)
     sys.exit(130)

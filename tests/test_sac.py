@@ -60,14 +60,17 @@ def test_reward_equals_observation():
   np.testing.assert_allclose(np.asarray(q(grid, np.zeros_like(grid))), np.tile(grid[:, 0], (2, 1)), atol=0.05)
 
 
+def _two_steps(k):
+  """State 0 -> reward 0, then state 1 -> reward 1, terminal."""
+  o = jax.random.bernoulli(k, 0.5, (256, 1)).astype(jnp.float32)
+  a = jax.random.uniform(jax.random.fold_in(k, 1), (256, 1), minval=-1)
+  first = o[:, 0] == 0
+  return _batch(o, a, jnp.where(first, 0.0, 1.0), jnp.ones_like(o), jnp.where(first, 1.0, 0.0))
+
+
 def test_two_step_discounting():
   """State 0 -> reward 0, then state 1 -> reward 1, terminal: Q(0) = gamma, Q(1) = 1."""
-  def mk(k):
-    o = jax.random.bernoulli(k, 0.5, (256, 1)).astype(jnp.float32)
-    a = jax.random.uniform(jax.random.fold_in(k, 1), (256, 1), minval=-1)
-    first = o[:, 0] == 0
-    return _batch(o, a, jnp.where(first, 0.0, 1.0), jnp.ones_like(o), jnp.where(first, 1.0, 0.0))
-  _, _, q, _ = _fit(mk, steps=3000)
+  _, _, q, _ = _fit(_two_steps, steps=3000)
   a = np.zeros((1, 1))
   np.testing.assert_allclose(np.asarray(q([[1.0]], a)), 1.0, atol=0.03)
   np.testing.assert_allclose(np.asarray(q([[0.0]], a)), PROBE.gamma, atol=0.04)
@@ -82,12 +85,7 @@ DIST = SACConfig(**{**{f: getattr(PROBE, f) for f in ("actor_hidden", "critic_hi
 
 def test_distributional_two_step_discounting():
   """The two-step probe with a C51 critic: its means are Q(1) = 1, Q(0) = gamma."""
-  def mk(k):
-    o = jax.random.bernoulli(k, 0.5, (256, 1)).astype(jnp.float32)
-    a = jax.random.uniform(jax.random.fold_in(k, 1), (256, 1), minval=-1)
-    first = o[:, 0] == 0
-    return _batch(o, a, jnp.where(first, 0.0, 1.0), jnp.ones_like(o), jnp.where(first, 1.0, 0.0))
-  _, _, q, _ = _fit(mk, steps=3000, cfg=DIST)
+  _, _, q, _ = _fit(_two_steps, steps=3000, cfg=DIST)
   a = np.zeros((1, 1))
   np.testing.assert_allclose(np.asarray(q([[1.0]], a)), 1.0, atol=0.03)
   np.testing.assert_allclose(np.asarray(q([[0.0]], a)), PROBE.gamma, atol=0.04)

@@ -135,9 +135,12 @@ class CaptureEnv(Env):
     if rc.obs_target_hold_steps > 1:
       out["held"] = estimate
     if self.cfg.touch_trace_decay > 0:
-      # No contact at reset (see reset); one trace per link with touch_per_link.
-      out["touch_trace"] = jnp.zeros(len(self.scene.ids.link_touch_adr) if self.cfg.touch_per_link else ())
+      out["touch_trace"] = self._no_touch()  # no contact at reset (see reset)
     return out
+
+  def _no_touch(self) -> jax.Array:
+    """The touch reading without contact: the summed force, or one per link (touch_per_link)."""
+    return jnp.zeros(len(self.scene.ids.link_touch_adr) if self.cfg.touch_per_link else ())
 
   def _touch_seen(self, touch, memory: dict) -> tuple[jax.Array, dict]:
     """(the touch reading the policy sees, the updated memory): the force itself, or its leaky
@@ -195,8 +198,7 @@ class CaptureEnv(Env):
             if rc.obs_target_pos_bias > 0 else zero3)
     estimate = self._target_estimate(k_obs, data, bias)
     sensing = self._sensing_memory(estimate)
-    no_touch = jnp.zeros(len(self.scene.ids.link_touch_adr) if self.cfg.touch_per_link else ())
-    obs = self._observe(g_pos, p.gripper_quat, zero3, zero3, estimate, no_touch)
+    obs = self._observe(g_pos, p.gripper_quat, zero3, zero3, estimate, self._no_touch())
     named = rewards.terms(self.reward_geometry, g_pos, p.gripper_quat, p.target_pos, p.target_quat,
                           jnp.zeros((), bool))
     streak = rewards.streak_init()
