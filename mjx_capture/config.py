@@ -72,6 +72,15 @@ class RandomizationConfig:
   observe_target_velocity: bool = True
   """False: the target's linear and angular velocity entries (and the relative ones' target part)
   are observed as 0, the layout unchanged (a sensor without velocity). True = the paper."""
+  target_side_range: tuple[float, float] = (0.0, 0.0)
+  """Target regime (issue 16): each of the box's two long sides (its x and y, the panel's face)
+  is drawn uniform in this range per episode, m (0.15-0.25); the physics, the key points and
+  the capture point follow the drawn box, while the observation's closest-point vector keeps
+  the nominal `EnvConfig.target_size` (the policy is not told the size). (0, 0) = off."""
+  target_thickness_range: tuple[float, float] = (0.0, 0.0)
+  """Target regime: the box's thickness (its z, across the finger opening) drawn uniform in this
+  range per episode, m (0.02-0.08), as `target_side_range`. (0, 0) = off. The mass keeps its
+  own draw (target_mass_range: an unknown density); the inertia follows the drawn box."""
 
   def __post_init__(self):
     check(len(self.target_pos_center) == 3, "target_pos_center must have 3 values")
@@ -94,6 +103,16 @@ class RandomizationConfig:
           f"obs_target_delay_steps must be an integer in [0, 1000], got {self.obs_target_delay_steps!r}")
     check(isinstance(self.obs_target_hold_steps, int) and self.obs_target_hold_steps >= 1,
           f"obs_target_hold_steps must be an integer >= 1, got {self.obs_target_hold_steps!r}")
+    for name in ("target_side_range", "target_thickness_range"):
+      lo_hi = tuple(getattr(self, name))
+      if lo_hi != (0.0, 0.0):
+        check_range(name, lo_hi)
+        check(lo_hi[0] > 0, f"{name} must be (0, 0) (off) or positive sizes, got {lo_hi!r}")
+
+  @property
+  def randomizes_target_size(self) -> bool:
+    """True when either target-size regime is on (static: the default path is untouched)."""
+    return tuple(self.target_side_range) != (0.0, 0.0) or tuple(self.target_thickness_range) != (0.0, 0.0)
 
 
 @dataclasses.dataclass(frozen=True)

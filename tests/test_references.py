@@ -215,12 +215,12 @@ def env():
   return CaptureEnv(EnvConfig())
 
 
-def test_model_for_mass_equals_c_mujoco_set_const(env):
+def test_model_for_episode_mass_equals_c_mujoco_set_const(env):
   """mj_setConst on the C model with the new mass and inertia is the reference for every body's
   and dof's inverse weight (only the target's should move), at the ends and inside the range."""
   sc, t = env.scene, env.scene.ids.target_body
   lo, hi = env.cfg.randomization.target_mass_range
-  model_for_mass = jax.jit(env.model_for_mass)
+  model_for_mass = jax.jit(env.model_for_episode)
   for mass in (lo, hi, sc.target_mass0, lo + 0.137 * (hi - lo), lo + 0.81 * (hi - lo)):
     m = sc.mj_model.__copy__()
     m.body_mass[t] = mass

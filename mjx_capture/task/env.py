@@ -17,12 +17,13 @@ from typing import Optional
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from brax.envs.base import Env, State, Wrapper
 from mujoco import mjx
 
 from mjx_capture.config import EnvConfig
 from mjx_capture.task import contacts, geometry, observation, randomize, rewards
-from mjx_capture.task.scene import Scene, load_scene
+from mjx_capture.task.scene import Scene, approach_row, load_scene
 
 ACTION_SIZE = 6  # translation (3) and rotation vector (3) of the gripper, body frame
 
@@ -65,6 +66,16 @@ class CaptureEnv(Env):
     if not pair.any():
       raise ValueError("the scene has no gripper-target collision pairs (check contype/conaffinity)")
     self._obs_size = observation.size(cfg.obs_mode, cfg.tactile, cfg.touch_per_link)
+    # For a size regime (RandomizationConfig.target_side_range / target_thickness_range): the key
+    # point lattice of a unit half-size box, and the capture point's dependence on the box. The
+    # scene puts the captured box's centre clearance + its approach-axis half extent in front of
+    # the palm (scene._patched_spec); that extent is |row . half| for the capture orientation.
+    self._unit_key_points = jnp.asarray(
+        geometry.np_key_point_lattice(cfg.reward.key_point_lattice, np.ones(3)), jnp.float32)
+    row = approach_row(cfg)
+    self._approach_row = jnp.asarray(row, jnp.float32)
+    self._capture_base = jnp.asarray(
+        sc.capture_pos - np.array([0.0, abs(row @ sc.target_half_size), 0.0]), jnp.float32)
 
   # ------------------------------------------------------------------ brax Env interface
   @property
@@ -84,20 +95,51 @@ class CaptureEnv(Env):
     return self.cfg.control_dt
 
   # ------------------------------------------------------------------ helpers
-  def model_for_mass(self, mass: jax.Array):
-    """The MJX model with this episode's target mass: mass, inertia and the mass-dependent
-    constants mj_setConst would give (inverse weights scale as 1/mass for a fixed shape).
-    body_subtreemass and dof_M0 keep the compiled mass: MJX 3.17 reads them only for subtree
-    velocity sensors, which this scene does not have (tests/test_references.py checks the rest)."""
+  def model_for_episode(self, mass: jax.Array, half_size: Optional[jax.Array] = None):
+    """The MJX model with this episode's target: its mass, inertia and the constants
+    mj_setConst would give, and with `half_size` (a size regime) the box's extents and bounds.
+    Without a size, inverse weights scale as 1/mass for the fixed shape. With one, the free
+    body's are set whole: 1/mass for translation and the mean of 1/I over the principal axes
+    for rotation (the box's centre of mass is its body origin). body_subtreemass and dof_M0
+    keep the compiled mass: MJX 3.17 reads them only for subtree velocity sensors, which this
+    scene does not have (tests/test_references.py checks the rest against C MuJoCo)."""
     m, sc, ids = self._model, self.scene, self.scene.ids
     b, dof = ids.target_body, slice(ids.target_qvel, ids.target_qvel + 6)
-    scale = sc.target_mass0 / mass
+    if half_size is None:
+      scale = sc.target_mass0 / mass
+      return m.replace(
+          body_mass=m.body_mass.at[b].set(mass),
+          body_inertia=m.body_inertia.at[b].set(mass * jnp.asarray(sc.target_unit_inertia)),
+          body_invweight0=m.body_invweight0.at[b].multiply(scale),
+          dof_invweight0=m.dof_invweight0.at[dof].multiply(scale),
+      )
+    g = ids.target_geom
+    a, bb, c = 2 * half_size
+    inertia = mass * jnp.stack([bb * bb + c * c, a * a + c * c, a * a + bb * bb]) / 12.0
+    trans, rot = 1.0 / mass, jnp.mean(1.0 / inertia)
     return m.replace(
         body_mass=m.body_mass.at[b].set(mass),
-        body_inertia=m.body_inertia.at[b].set(mass * jnp.asarray(sc.target_unit_inertia)),
-        body_invweight0=m.body_invweight0.at[b].multiply(scale),
-        dof_invweight0=m.dof_invweight0.at[dof].multiply(scale),
+        body_inertia=m.body_inertia.at[b].set(inertia),
+        body_invweight0=m.body_invweight0.at[b].set(jnp.stack([trans, rot])),
+        dof_invweight0=m.dof_invweight0.at[dof].set(jnp.concatenate([jnp.full(3, trans), jnp.full(3, rot)])),
+        geom_size=m.geom_size.at[g].set(half_size),
+        geom_rbound=m.geom_rbound.at[g].set(jnp.linalg.norm(half_size)),
+        geom_aabb=m.geom_aabb.at[g, 3:].set(half_size),
     )
+
+  def reward_geometry_for(self, half_size: Optional[jax.Array]) -> rewards.RewardGeometry:
+    """The reward's geometry for a box of these half extents (None: the nominal box): the key
+    point lattice over it, and the capture point that leaves the clearance in front of it."""
+    if half_size is None:
+      return self.reward_geometry
+    extent = jnp.abs(self._approach_row @ half_size)
+    return self.reward_geometry._replace(key_points=self._unit_key_points * half_size,
+                                         capture_pos=self._capture_base.at[1].add(extent))
+
+  @staticmethod
+  def episode_half_size(info: dict) -> Optional[jax.Array]:
+    """This episode's box half extents when a size regime drew them (info), else None."""
+    return info.get("target_half_size")
 
   def target_state(self, data):
     i, v = self.scene.ids.target_qpos, self.scene.ids.target_qvel
@@ -178,7 +220,9 @@ class CaptureEnv(Env):
   # ------------------------------------------------------------------ reset / step
   def reset(self, rng: jax.Array) -> State:
     k_params, k_obs, k_next = jax.random.split(rng, 3)
-    p = randomize.draw(k_params, self.cfg.randomization, self.reward_geometry.capture_quat)
+    p = randomize.draw(k_params, self.cfg.randomization, self.reward_geometry.capture_quat,
+                       self.scene.target_half_size)
+    half = p.target_half_size if self.cfg.randomization.randomizes_target_size else None
     ids = self.scene.ids
     qpos = jnp.zeros(self._model.nq).at[ids.target_qpos:ids.target_qpos + 3].set(p.target_pos)
     qpos = qpos.at[ids.target_qpos + 3:ids.target_qpos + 7].set(p.target_quat)
@@ -199,7 +243,7 @@ class CaptureEnv(Env):
     estimate = self._target_estimate(k_obs, data, bias)
     sensing = self._sensing_memory(estimate)
     obs = self._observe(g_pos, p.gripper_quat, zero3, zero3, estimate, self._no_touch())
-    named = rewards.terms(self.reward_geometry, g_pos, p.gripper_quat, p.target_pos, p.target_quat,
+    named = rewards.terms(self.reward_geometry_for(half), g_pos, p.gripper_quat, p.target_pos, p.target_quat,
                           jnp.zeros((), bool))
     streak = rewards.streak_init()
     metrics = {k: jnp.zeros(()) for k in METRIC_KEYS}
@@ -219,6 +263,8 @@ class CaptureEnv(Env):
         "truncation": jnp.zeros(()),
         "terminated": jnp.zeros(()),
     }
+    if half is not None:  # only with a size regime, so the default state keeps its structure
+      info["target_half_size"] = half
     return State(pipeline_state=data, obs=obs, reward=jnp.zeros(()), done=jnp.zeros(()),
                  metrics=metrics, info=info)
 
@@ -236,7 +282,8 @@ class CaptureEnv(Env):
         geometry.quat_mul(g_quat0, geometry.quat_from_rotvec(cfg.max_rotation * a[3:])))
     data = data0.replace(mocap_pos=data0.mocap_pos.at[ids.mocap].set(g_pos),
                          mocap_quat=data0.mocap_quat.at[ids.mocap].set(g_quat))
-    model = self.model_for_mass(state.info["target_mass"])
+    half = self.episode_half_size(state.info)
+    model = self.model_for_episode(state.info["target_mass"], half)
     for _ in range(cfg.substeps):  # static, small: unrolled
       data = mjx.step(model, data)
 
@@ -250,7 +297,7 @@ class CaptureEnv(Env):
     touch = data.sensordata[ids.total_touch_adr]
     contact = self.in_contact(data)
     t_pos, t_quat, t_vel, _ = self.target_state(data)
-    named = rewards.terms(self.reward_geometry, g_pos, g_quat, t_pos, t_quat, contact)
+    named = rewards.terms(self.reward_geometry_for(half), g_pos, g_quat, t_pos, t_quat, contact)
     reward = jnp.where(bad, 0.0, rewards.total(named, cfg.reward.term_scales))
 
     step = state.info["step"] + 1

@@ -20,6 +20,7 @@ class EpisodeParams(NamedTuple):
   target_angvel: jax.Array  # (3,) world
   target_mass: jax.Array  # ()
   gripper_quat: jax.Array  # (4,)
+  target_half_size: jax.Array  # (3,) the box's half extents (nominal unless a size regime is on)
 
 
 def uniform_axis(key: jax.Array) -> jax.Array:
@@ -48,7 +49,23 @@ def rotation_in_cone(key: jax.Array, max_angle: float) -> jax.Array:
   return geometry.quat_from_rotvec(uniform_axis(k_axis) * 0.5 * (lo + hi))
 
 
-def draw(key: jax.Array, cfg: RandomizationConfig, capture_quat: jax.Array) -> EpisodeParams:
+def target_half_size(key: jax.Array, cfg: RandomizationConfig, nominal_half) -> jax.Array:
+  """The box's half extents: the nominal ones, with the sides and the thickness that a size
+  regime (target_side_range, target_thickness_range) turns on drawn uniform in their ranges."""
+  half = jnp.asarray(nominal_half, jnp.float32)
+  k_side, k_thick = jax.random.split(key)
+  if tuple(cfg.target_side_range) != (0.0, 0.0):
+    lo, hi = cfg.target_side_range
+    half = half.at[:2].set(0.5 * jax.random.uniform(k_side, (2,), minval=lo, maxval=hi))
+  if tuple(cfg.target_thickness_range) != (0.0, 0.0):
+    lo, hi = cfg.target_thickness_range
+    half = half.at[2].set(0.5 * jax.random.uniform(k_thick, minval=lo, maxval=hi))
+  return half
+
+
+def draw(key: jax.Array, cfg: RandomizationConfig, capture_quat: jax.Array, nominal_half) -> EpisodeParams:
+  """One episode's start. The size draw has its own key (fold_in), so turning a size regime on
+  leaves every other draw of the same key as it was."""
   keys = jax.random.split(key, 7)
   half = jnp.asarray(cfg.target_pos_half_range)
   pos = jnp.asarray(cfg.target_pos_center) + jax.random.uniform(keys[0], (3,), minval=-1) * half
@@ -61,4 +78,5 @@ def draw(key: jax.Array, cfg: RandomizationConfig, capture_quat: jax.Array) -> E
   # The aligned gripper orientation satisfies q_g * q_capture = q_target; perturb it in a cone.
   aligned = geometry.quat_mul(target_quat, geometry.quat_conj(capture_quat))
   gripper_quat = geometry.quat_mul(aligned, rotation_in_cone(keys[6], cfg.gripper_max_angle))
-  return EpisodeParams(pos, target_quat, linvel, angvel, mass, gripper_quat)
+  half = target_half_size(jax.random.fold_in(key, 2), cfg, nominal_half)
+  return EpisodeParams(pos, target_quat, linvel, angvel, mass, gripper_quat, half)

@@ -77,6 +77,14 @@ def _box_unit_inertia(full: np.ndarray) -> np.ndarray:
   return np.array([b * b + c * c, a * a + c * c, a * a + b * b]) / 12.0
 
 
+def approach_row(cfg: EnvConfig) -> np.ndarray:
+  """Row 1 of the capture orientation's rotation: a captured box of half extents h reaches
+  |approach_row . h| along the approach axis (the gripper's y) from its centre."""
+  rot = np.zeros(9)
+  mujoco.mju_quat2Mat(rot, np.asarray(cfg.reward.capture_quat, float))
+  return rot.reshape(3, 3)[1].copy()
+
+
 def _patched_spec(cfg: EnvConfig, path: str) -> mujoco.MjSpec:
   """Applies the config's physical values to the MJCF before compiling, so that derived
   quantities (bounding radii, inertia-dependent constants) are consistent."""
@@ -100,10 +108,7 @@ def _patched_spec(cfg: EnvConfig, path: str) -> mujoco.MjSpec:
     raise ValueError(f"{path}: sites {CAPTURE_SITE!r} and {PALM_FRONT_SITE!r} are required")
   # Target centre sits clearance + half its approach-axis extent (its y in capture orientation)
   # in front of the palm face.
-  rel = np.asarray(cfg.reward.capture_quat, float)
-  rot = np.zeros(9)
-  mujoco.mju_quat2Mat(rot, rel)
-  approach_extent = float(np.abs(rot.reshape(3, 3) @ half)[1])
+  approach_extent = float(abs(approach_row(cfg) @ half))
   capture.pos = [0.0, palm_front.pos[1] + cfg.reward.capture_clearance + approach_extent, 0.0]
   return spec
 

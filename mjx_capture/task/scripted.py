@@ -14,10 +14,12 @@ from mjx_capture.task import geometry
 from mjx_capture.task.env import CaptureEnv
 
 
-def capture_pose(env: CaptureEnv, target_pos, target_quat):
-  """Gripper pose that puts the target centre at the capture point, aligned."""
-  q = geometry.quat_mul(target_quat, geometry.quat_conj(env.reward_geometry.capture_quat))
-  pos = target_pos - geometry.quat_to_mat(q) @ env.reward_geometry.capture_pos
+def capture_pose(env: CaptureEnv, target_pos, target_quat, half_size=None):
+  """Gripper pose that puts the target centre at the capture point, aligned (for a box of
+  `half_size`, the episode's under a size regime; None: the nominal box)."""
+  geom = env.reward_geometry_for(half_size)
+  q = geometry.quat_mul(target_quat, geometry.quat_conj(geom.capture_quat))
+  pos = target_pos - geometry.quat_to_mat(q) @ geom.capture_pos
   return pos, q
 
 
@@ -31,7 +33,7 @@ def action(env: CaptureEnv, state, standoff: float = 0.12, align_tol: float = 0.
   g_pos, g_quat = d.mocap_pos[ids.mocap], d.mocap_quat[ids.mocap]
   t_pos, t_quat, t_vel, _ = env.target_state(d)
   # Aim where the target will be after this step.
-  p_goal, q_goal = capture_pose(env, t_pos + t_vel * cfg.control_dt, t_quat)
+  p_goal, q_goal = capture_pose(env, t_pos + t_vel * cfg.control_dt, t_quat, env.episode_half_size(state.info))
   rot_err = geometry.quat_to_rotvec(geometry.quat_mul(geometry.quat_conj(g_quat), q_goal))
   rg_goal = geometry.quat_to_mat(q_goal)
   # Back off along the approach axis while misaligned or far off the approach line.

@@ -1,0 +1,196 @@
+"""Issue 16's target-size regime: the episode's box against C MuJoCo compiled at that size, the
+reward geometry against the scene built for it, the observation blind to it, the draws."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from mjx_capture.config import EnvConfig, RandomizationConfig
+from mjx_capture.task import geometry, scripted
+from mjx_capture.task.env import CaptureEnv
+from mjx_capture.task.scene import load_scene
+from mjx_capture.validation import ConfigError
+
+from conftest import NOISE_FREE, Jitted
+
+SIDES, THICKNESS = (0.15, 0.25), (0.02, 0.08)
+
+
+def _sized(randomization=NOISE_FREE, **kw) -> EnvConfig:
+  return EnvConfig(tactile=True, randomization=dataclasses.replace(
+      randomization, target_side_range=SIDES, target_thickness_range=THICKNESS), **kw)
+
+
+@pytest.fixture(scope="module")
+def sized_env():
+  return Jitted(CaptureEnv(_sized()))
+
+
+def _c_model_for(env, mass, half):
+  """The scene compiled by C MuJoCo with this box, its target mass set and constants redone."""
+  m = load_scene(dataclasses.replace(env.cfg, target_size=tuple(2 * np.asarray(half, float))),
+                 mjx_impl=None).mj_model
+  t = env.scene.ids.target_body
+  a, b, c = 2 * np.asarray(half, float)
+  m.body_mass[t] = mass
+  m.body_inertia[t] = mass * np.array([b * b + c * c, a * a + c * c, a * a + b * b]) / 12.0
+  mujoco.mj_setConst(m, mujoco.MjData(m))
+  return m
+
+
+CASES = [(10.0, (0.075, 0.125, 0.04)), (100.0, (0.125, 0.075, 0.01)), (37.3, (0.1, 0.1, 0.02)),
+         (64.0, (0.0913, 0.118, 0.0271))]
+
+
+@pytest.mark.parametrize("mass, half", CASES)
+def test_episode_model_equals_c_mujoco_compiled_at_that_size(sized_env, mass, half):
+  """Every field the size changes (the box, its bounds, inertia, inverse weights) as C MuJoCo's
+  compiler and mj_setConst give them for a scene built with that box; all others unchanged."""
+  env = sized_env.env
+  mx = jax.jit(env.model_for_episode)(jnp.float32(mass), jnp.asarray(half, jnp.float32))
+  m = _c_model_for(env, mass, half)
+  for field in ("geom_size", "geom_rbound", "geom_aabb", "body_mass", "body_inertia", "body_invweight0",
+                "dof_invweight0", "body_ipos", "body_iquat", "geom_pos"):
+    np.testing.assert_allclose(np.asarray(getattr(mx, field)), getattr(m, field), rtol=2e-5, atol=1e-7,
+                               err_msg=f"{field} at mass {mass}, half size {half}")
+
+
+def test_reward_geometry_equals_the_scene_built_for_that_box(sized_env):
+  """Key points and capture point of an episode's box, computed in jit, against the host-side
+  scene compiled with that box (its lattice and its capture site)."""
+  env = sized_env.env
+  for _, half in CASES:
+    geom = env.reward_geometry_for(jnp.asarray(half, jnp.float32))
+    sc = load_scene(dataclasses.replace(env.cfg, target_size=tuple(2 * np.asarray(half))), mjx_impl=None)
+    np.testing.assert_allclose(np.asarray(geom.key_points), sc.key_points, atol=1e-7)
+    np.testing.assert_allclose(np.asarray(geom.capture_pos), sc.capture_pos, atol=1e-7)
+  assert env.reward_geometry_for(None) is env.reward_geometry
+
+
+@pytest.mark.parametrize("half", [(0.125, 0.075, 0.04), (0.075, 0.125, 0.01)])
+def test_capture_point_leaves_the_clearance_in_c_mujoco(sized_env, half):
+  """With the box centred at the episode's capture point (gripper at the origin), C MuJoCo's
+  own distance from the palm to the box is the configured clearance."""
+  env = sized_env.env
+  m = _c_model_for(env, 50.0, half)
+  d = mujoco.MjData(m)
+  d.mocap_pos[0], d.mocap_quat[0] = 0, [1, 0, 0, 0]
+  d.qpos[:3] = np.asarray(env.reward_geometry_for(jnp.asarray(half, jnp.float32)).capture_pos)
+  d.qpos[3:7] = [1, 0, 0, 0]
+  mujoco.mj_forward(m, d)
+  palm = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "palm")
+  dist = mujoco.mj_geomDistance(m, d, palm, env.scene.ids.target_geom, 1.0, None)
+  np.testing.assert_allclose(dist, env.cfg.reward.capture_clearance, atol=1e-6)
+
+
+def test_rollout_into_a_resized_box_matches_c_mujoco(sized_env):
+  """A thick, wide box drifts into the palm and bounces: MJX with the episode's model tracks C
+  MuJoCo compiled at that size (tolerances as tests/test_mujoco_parity.py's nominal rollout)."""
+  env = sized_env.env
+  mass, half = 20.0, (0.12, 0.08, 0.035)
+  m = _c_model_for(env, mass, half)
+  d = mujoco.MjData(m)
+  d.mocap_pos[0], d.mocap_quat[0] = 0, [1, 0, 0, 0]
+  capture = np.asarray(env.reward_geometry_for(jnp.asarray(half, jnp.float32)).capture_pos)
+  d.qpos[:3] = capture - [0, env.cfg.reward.capture_clearance - 0.003, 0]  # 3 mm from the palm
+  d.qpos[3:7] = [1, 0, 0, 0]
+  d.qvel[:3] = [0.01, -0.3, 0.02]
+  d.qvel[3:6] = [0.2, 0.1, -0.3]
+  mujoco.mj_forward(m, d)
+  from mujoco import mjx
+  mx = env.model_for_episode(jnp.float32(mass), jnp.asarray(half, jnp.float32))
+  dx = mjx.put_data(m, d)
+  step = jax.jit(mjx.step)
+  touched = False
+  for _ in range(40):
+    d.mocap_pos[0] += [0, 0.001, 0]
+    dx = dx.replace(mocap_pos=jnp.asarray(d.mocap_pos, jnp.float32))
+    mujoco.mj_step(m, d)
+    dx = step(mx, dx)
+    touched |= d.ncon > 0
+    np.testing.assert_allclose(np.asarray(dx.qpos), d.qpos, atol=2e-3)
+  assert touched
+  np.testing.assert_allclose(np.asarray(dx.qvel), d.qvel, atol=5e-3)
+  assert d.qvel[1] > 0
+
+
+def test_draws_cover_the_ranges_and_leave_the_rest_of_the_start(sized_env, clean_env):
+  """Sizes fall in their ranges, the two sides independently; every other draw of the same key,
+  and the observation (the nominal box's closest point), equal those of the regime off."""
+  keys = jax.random.split(jax.random.PRNGKey(4), 256)
+  s = jax.vmap(sized_env.env.reset)(keys)
+  off = jax.vmap(clean_env.env.reset)(keys)
+  half = np.asarray(s.info["target_half_size"])
+  assert half.shape == (256, 3)
+  for axis, (lo, hi) in ((0, SIDES), (1, SIDES), (2, THICKNESS)):
+    assert lo / 2 <= half[:, axis].min() and half[:, axis].max() <= hi / 2
+    assert half[:, axis].max() - half[:, axis].min() > 0.8 * (hi - lo) / 2  # spread over the range
+  assert abs(np.corrcoef(half[:, 0], half[:, 1])[0, 1]) < 0.2
+  np.testing.assert_array_equal(np.asarray(s.obs), np.asarray(off.obs))
+  np.testing.assert_array_equal(np.asarray(s.pipeline_state.qpos), np.asarray(off.pipeline_state.qpos))
+  np.testing.assert_array_equal(np.asarray(s.info["target_mass"]), np.asarray(off.info["target_mass"]))
+  assert "target_half_size" not in off.info  # the default state keeps its structure
+  # The reward does see the drawn box: its distance term measures to the episode's capture point.
+  assert not np.allclose(np.asarray(s.metrics["distance_m"]), np.asarray(off.metrics["distance_m"]))
+
+
+def test_observation_stays_nominal_while_the_reward_follows_the_box(sized_env, clean_env):
+  """Stepped without contact, the resized and nominal episodes of one key see the same
+  observations (the policy is not told the size), while the distance term differs by the
+  shift of the capture point alone."""
+  key = jax.random.PRNGKey(9)
+  s, off = sized_env.reset(key), clean_env.reset(key)
+  a = jnp.asarray([0.3, 0.2, -0.1, 0.05, 0.0, -0.02], jnp.float32)
+  for _ in range(5):
+    s, off = sized_env.step(s, a), clean_env.step(off, a)
+  np.testing.assert_allclose(np.asarray(s.obs), np.asarray(off.obs), atol=1e-6)
+  half = np.asarray(s.info["target_half_size"])
+  env = sized_env.env
+  g_pos, g_quat = s.pipeline_state.mocap_pos[0], s.pipeline_state.mocap_quat[0]
+  t_pos = np.asarray(s.pipeline_state.qpos[:3])
+  capture = np.asarray(g_pos) + np.asarray(geometry.quat_to_mat(g_quat)) @ np.asarray(
+      env.reward_geometry_for(jnp.asarray(half)).capture_pos)
+  np.testing.assert_allclose(float(s.metrics["distance_m"]), np.linalg.norm(t_pos - capture), rtol=1e-5)
+
+
+def test_scripted_controller_captures_boxes_at_the_ends_of_the_ranges():
+  """The privileged controller, steering to each episode's capture point, captures without
+  contact whether the box is thin and small or thick and large: the regime keeps the task
+  possible."""
+  n = 6
+  env = CaptureEnv(_sized())
+
+  @jax.jit
+  def rollout(key):
+    s = jax.vmap(env.reset)(jax.random.split(key, n))
+    ends = jnp.array([[0.075, 0.075, 0.01], [0.125, 0.125, 0.04], [0.075, 0.125, 0.04],
+                      [0.125, 0.075, 0.01], [0.125, 0.125, 0.01], [0.075, 0.075, 0.04]])
+    s.info["target_half_size"] = ends
+
+    def f(s, _):
+      s = jax.vmap(env.step)(s, jax.vmap(lambda x: scripted.action(env, x))(s))
+      return s, s.metrics
+    return jax.lax.scan(f, s, None, env.cfg.episode_length)
+
+  _, m = rollout(jax.random.PRNGKey(5))
+  m = jax.tree.map(np.asarray, m)
+  assert m["success"][-1].min() == 1.0
+  assert m["in_contact"][-150:].max() == 0.0
+  assert m["enclosed"][-150:].min() == 1.0
+
+
+@pytest.mark.parametrize("field, value, words", [
+    ("target_side_range", (0.25, 0.15), "low <= high"),
+    ("target_thickness_range", (-0.02, 0.08), "positive sizes"),
+    ("target_side_range", (0.1, 0.2, 0.3), "pair"),
+])
+def test_bad_size_ranges_are_refused_in_one_line(field, value, words):
+  with pytest.raises(ConfigError, match=words) as e:
+    RandomizationConfig(**{field: value})
+  assert "\n" not in str(e.value)
+  assert not RandomizationConfig().randomizes_target_size
+  assert RandomizationConfig(target_thickness_range=THICKNESS).randomizes_target_size
