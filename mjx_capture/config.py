@@ -115,6 +115,10 @@ class RandomizationConfig:
     return tuple(self.target_side_range) != (0.0, 0.0) or tuple(self.target_thickness_range) != (0.0, 0.0)
 
 
+DISTANCE_FROM = ("capture_point", "palm")
+"""RewardConfig.distance_from's values."""
+
+
 @dataclasses.dataclass(frozen=True)
 class RewardConfig:
   """Reward terms (paper Sec. III-C) and the success rule (paper Sec. IV-A)."""
@@ -134,6 +138,14 @@ class RewardConfig:
   """A step is good when the total reward exceeds this (paper: 2)."""
   success_steps: int = 200
   """Consecutive good steps needed for success (paper: 200)."""
+  distance_from: str = dataclasses.field(default="capture_point", metadata={"choices": DISTANCE_FROM})
+  """What the distance term measures. "capture_point": 1 - tanh(|target centre - capture point|)
+  (the paper's "distance to the target", at the pose that encloses it). "palm": the reference
+  code's 1 - tanh(|d - palm_distance_offset|), d the signed distance between the palm box and
+  the target box (fingers excluded; negative when they overlap), part of its reference regime
+  (docs/science.md). The success rule and the logged distance_m (to the capture point) stay."""
+  palm_distance_offset: float = 0.04
+  """The palm-target gap the "palm" distance term rewards most, m (the reference code's 0.04)."""
   term_scales: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
   """Weight of each reward term in the total, in the registry's order (distance, alignment,
   surrounding, contact; task/reward_terms.py). 1.0 each is the paper's plain sum."""
@@ -159,6 +171,9 @@ class RewardConfig:
     check(lo <= self.success_threshold <= hi,
           f"success_threshold must be in [{lo:g}, {hi:g}] (the total reward's range), got {self.success_threshold}")
     check(self.success_steps >= 1, f"success_steps must be >= 1, got {self.success_steps}")
+    check(self.distance_from in DISTANCE_FROM,
+          f"distance_from must be one of {', '.join(DISTANCE_FROM)}, got {self.distance_from!r}")
+    check_nonneg("palm_distance_offset", self.palm_distance_offset)
 
 
 @dataclasses.dataclass(frozen=True)

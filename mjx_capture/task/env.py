@@ -59,6 +59,10 @@ class CaptureEnv(Env):
         hull_a=jnp.asarray(sc.hull_a, jnp.float32),
         hull_b=jnp.asarray(sc.hull_b, jnp.float32),
         key_points=jnp.asarray(sc.key_points, jnp.float32),
+        palm_pos=jnp.asarray(sc.palm_pos, jnp.float32),
+        palm_rot=jnp.asarray(sc.palm_rot, jnp.float32),
+        palm_half=jnp.asarray(sc.palm_half_size, jnp.float32),
+        target_half=jnp.asarray(sc.target_half_size, jnp.float32),
     )
     m = sc.mj_model
     pair = (m.geom_contype[ids.gripper_geoms] & m.geom_conaffinity[ids.target_geom]) | (
@@ -134,7 +138,13 @@ class CaptureEnv(Env):
       return self.reward_geometry
     extent = jnp.abs(self._approach_row @ half_size)
     return self.reward_geometry._replace(key_points=self._unit_key_points * half_size,
-                                         capture_pos=self._capture_base.at[1].add(extent))
+                                         capture_pos=self._capture_base.at[1].add(extent), target_half=half_size)
+
+  def reward_terms(self, half_size, gripper_pos, gripper_quat, target_pos, target_quat, contact) -> dict:
+    """rewards.terms for this episode's box, with the config's distance term."""
+    rc = self.cfg.reward
+    return rewards.terms(self.reward_geometry_for(half_size), gripper_pos, gripper_quat, target_pos, target_quat,
+                         contact, rc.distance_from, rc.palm_distance_offset)
 
   @staticmethod
   def episode_half_size(info: dict) -> Optional[jax.Array]:
@@ -243,8 +253,7 @@ class CaptureEnv(Env):
     estimate = self._target_estimate(k_obs, data, bias)
     sensing = self._sensing_memory(estimate)
     obs = self._observe(g_pos, p.gripper_quat, zero3, zero3, estimate, self._no_touch())
-    named = rewards.terms(self.reward_geometry_for(half), g_pos, p.gripper_quat, p.target_pos, p.target_quat,
-                          jnp.zeros((), bool))
+    named = self.reward_terms(half, g_pos, p.gripper_quat, p.target_pos, p.target_quat, jnp.zeros((), bool))
     streak = rewards.streak_init()
     metrics = {k: jnp.zeros(()) for k in METRIC_KEYS}
     metrics.update({k: named[k] for k in ("distance_m", "angle_rad")})
@@ -297,7 +306,7 @@ class CaptureEnv(Env):
     touch = data.sensordata[ids.total_touch_adr]
     contact = self.in_contact(data)
     t_pos, t_quat, t_vel, _ = self.target_state(data)
-    named = rewards.terms(self.reward_geometry_for(half), g_pos, g_quat, t_pos, t_quat, contact)
+    named = self.reward_terms(half, g_pos, g_quat, t_pos, t_quat, contact)
     reward = jnp.where(bad, 0.0, rewards.total(named, cfg.reward.term_scales))
 
     step = state.info["step"] + 1

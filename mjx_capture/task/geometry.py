@@ -91,6 +91,73 @@ def closest_point_on_box(point: jax.Array, center: jax.Array, rot: jax.Array,
   return center + rot @ jnp.clip(local, -half_size, half_size)
 
 
+_SIGNS = jnp.array([[sx, sy, sz] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0) for sz in (-1.0, 1.0)])
+
+
+def _box_corners(center, rot, half):
+  return center + (_SIGNS * half) @ rot.T  # (8, 3)
+
+
+def _box_edges(center, rot, half):
+  """The 12 edges of a box as segment end points, (12, 3) each: for each axis k, the 4 edges
+  along it."""
+  starts, ends = [], []
+  for k in range(3):
+    others = [i for i in range(3) if i != k]
+    for si in (-1.0, 1.0):
+      for sj in (-1.0, 1.0):
+        lo = jnp.zeros(3).at[others[0]].set(si).at[others[1]].set(sj).at[k].set(-1.0)
+        starts.append(lo)
+        ends.append(lo.at[k].set(1.0))
+  starts, ends = jnp.stack(starts) * half, jnp.stack(ends) * half
+  return center + starts @ rot.T, center + ends @ rot.T
+
+
+def _segment_distance(p1, q1, p2, q2):
+  """Distance between segments p1-q1 and p2-q2 (Ericson, Real-Time Collision Detection 5.1.9),
+  parallel segments included."""
+  d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+  a, e, f = d1 @ d1, d2 @ d2, d2 @ r
+  c, b = d1 @ r, d1 @ d2
+  denom = a * e - b * b
+  s = jnp.where(denom > 1e-12 * a * e, jnp.clip((b * f - c * e) / jnp.where(denom > 0, denom, 1.0), 0.0, 1.0), 0.0)
+  t = (b * s + f) / e
+  s = jnp.where(t < 0, jnp.clip(-c / a, 0.0, 1.0), jnp.where(t > 1, jnp.clip((b - c) / a, 0.0, 1.0), s))
+  t = jnp.clip(t, 0.0, 1.0)
+  return jnp.linalg.norm(p1 + d1 * s - (p2 + d2 * t))
+
+
+def _point_box_distance(point, center, rot, half):
+  return jnp.linalg.norm(point - closest_point_on_box(point, center, rot, half))
+
+
+def box_box_signed_distance(ca, ra, ha, cb, rb, hb) -> jax.Array:
+  """Signed distance between two solid boxes (centre, rotation matrix, half extents): the gap
+  when apart, minus the penetration depth when they overlap (the reference code's palm-target
+  distance, PyBullet's closest points; MJX's box-box collider reports no gap). Apart, the
+  closest features are a corner against the other box or two edges, so the gap is the least of
+  16 point-box and 144 segment distances; overlapping, the depth is the least overlap over the
+  15 separating axes (face normals and edge cross products), exact for boxes."""
+  corners_a, corners_b = _box_corners(ca, ra, ha), _box_corners(cb, rb, hb)
+  pa, qa = _box_edges(ca, ra, ha)
+  pb, qb = _box_edges(cb, rb, hb)
+  corner_gap = jnp.minimum(
+      jnp.min(jax.vmap(lambda p: _point_box_distance(p, cb, rb, hb))(corners_a)),
+      jnp.min(jax.vmap(lambda p: _point_box_distance(p, ca, ra, ha))(corners_b)))
+  edge_gap = jnp.min(jax.vmap(lambda p1, q1: jnp.min(jax.vmap(
+      lambda p2, q2: _segment_distance(p1, q1, p2, q2))(pb, qb)))(pa, qa))
+  gap = jnp.minimum(corner_gap, edge_gap)
+  cross = jnp.cross(ra.T[:, None, :], rb.T[None, :, :]).reshape(9, 3)
+  norm = jnp.linalg.norm(cross, axis=-1, keepdims=True)
+  valid = norm[:, 0] > 1e-6  # parallel edge pairs give no axis of their own
+  axes = jnp.concatenate([ra.T, rb.T, cross / jnp.where(valid[:, None], norm, 1.0)])  # (15, 3)
+  radius = lambda r, h: jnp.abs(axes @ r) @ h  # the box's half width along each axis
+  separation = jnp.abs(axes @ (cb - ca)) - radius(ra, ha) - radius(rb, hb)
+  separation = jnp.where(jnp.concatenate([jnp.ones(6, bool), valid]), separation, -jnp.inf)
+  depth = jnp.max(separation)  # < 0: overlapping, minus the least overlap
+  return jnp.where(depth > 0, gap, depth)
+
+
 def points_in_hull(points: jax.Array, a: jax.Array, b: jax.Array) -> jax.Array:
   """Strict inside test of points (n, 3) against the half-spaces {p : A p <= b}; (n,) bools."""
   return jnp.all(points @ a.T < b, axis=-1)

@@ -24,6 +24,10 @@ class RewardGeometry(NamedTuple):
   hull_a: jax.Array  # (F, 3) gripper frame
   hull_b: jax.Array  # (F,)
   key_points: jax.Array  # (K, 3) target frame
+  palm_pos: jax.Array  # (3,) the palm box's centre, gripper frame
+  palm_rot: jax.Array  # (3, 3) its orientation in the gripper frame
+  palm_half: jax.Array  # (3,) its half extents
+  target_half: jax.Array  # (3,) the target box's half extents
 
 
 def enclosed(geom: RewardGeometry, gripper_pos, gripper_rot, target_pos, target_rot) -> jax.Array:
@@ -33,17 +37,26 @@ def enclosed(geom: RewardGeometry, gripper_pos, gripper_rot, target_pos, target_
   return jnp.any(geometry.points_in_hull(local, geom.hull_a, geom.hull_b))
 
 
+def palm_distance(geom: RewardGeometry, gripper_pos, gripper_rot, target_pos, target_rot) -> jax.Array:
+  """Signed distance between the palm box and the target box, m (negative: overlapping)."""
+  return geometry.box_box_signed_distance(gripper_pos + gripper_rot @ geom.palm_pos, gripper_rot @ geom.palm_rot,
+                                          geom.palm_half, target_pos, target_rot, geom.target_half)
+
+
 def terms(geom: RewardGeometry, gripper_pos, gripper_quat, target_pos, target_quat,
-          in_contact) -> dict[str, jax.Array]:
-  """The four named reward terms, from the true (noise-free) state."""
+          in_contact, distance_from: str = "capture_point", palm_distance_offset: float = 0.04) -> dict[str, jax.Array]:
+  """The four named reward terms, from the true (noise-free) state (distance_from,
+  palm_distance_offset: RewardConfig's)."""
   rg = geometry.quat_to_mat(gripper_quat)
   rt = geometry.quat_to_mat(target_quat)
   capture = gripper_pos + rg @ geom.capture_pos
   dist = jnp.linalg.norm(target_pos - capture)
+  near = dist if distance_from == "capture_point" else jnp.abs(
+      palm_distance(geom, gripper_pos, rg, target_pos, rt) - palm_distance_offset)
   angle = geometry.geodesic_angle(geometry.quat_mul(gripper_quat, geom.capture_quat), target_quat)
   inside = enclosed(geom, gripper_pos, rg, target_pos, rt)
   return {
-      "distance": 1.0 - jnp.tanh(dist),
+      "distance": 1.0 - jnp.tanh(near),
       "alignment": 1.0 - jnp.tanh(angle),
       "surrounding": inside.astype(jnp.float32),
       "contact": -in_contact.astype(jnp.float32),

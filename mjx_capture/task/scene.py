@@ -68,6 +68,9 @@ class Scene:
   capture_pos: np.ndarray  # (3,) capture point, gripper frame
   palm_front_pos: np.ndarray  # (3,) gripper frame
   target_half_size: np.ndarray  # (3,)
+  palm_pos: np.ndarray  # (3,) palm box centre, gripper frame
+  palm_rot: np.ndarray  # (3, 3) palm box orientation, gripper frame
+  palm_half_size: np.ndarray  # (3,)
   target_unit_inertia: np.ndarray  # (3,) box inertia per kg of mass
   target_mass0: float  # mass the model was compiled with (invweight0 refers to it)
 
@@ -183,6 +186,11 @@ def load_scene(cfg: EnvConfig, mjx_impl: Optional[str] = "jax") -> Scene:
   hull_a, hull_b, hull_v = geometry.np_hull_halfspaces(np.concatenate(pts))
 
   half = np.asarray(cfg.target_size, float) / 2
+  palm = name2id(mujoco.mjtObj.mjOBJ_GEOM, PALM_GEOM)
+  if m.geom_bodyid[palm] != gripper or m.geom_type[palm] != mujoco.mjtGeom.mjGEOM_BOX:
+    raise ValueError(f"{path}: geom {PALM_GEOM!r} must be a box of body {GRIPPER_BODY!r}")
+  palm_rot = np.zeros(9)
+  mujoco.mju_quat2Mat(palm_rot, m.geom_quat[palm])
   mjx_model = None
   if mjx_impl is not None:
     from mujoco import mjx  # heavy import, only when a batched model is wanted
@@ -199,6 +207,9 @@ def load_scene(cfg: EnvConfig, mjx_impl: Optional[str] = "jax") -> Scene:
       capture_pos=m.site_pos[name2id(mujoco.mjtObj.mjOBJ_SITE, CAPTURE_SITE)].copy(),
       palm_front_pos=m.site_pos[name2id(mujoco.mjtObj.mjOBJ_SITE, PALM_FRONT_SITE)].copy(),
       target_half_size=half,
+      palm_pos=m.geom_pos[palm].copy(),
+      palm_rot=palm_rot.reshape(3, 3),
+      palm_half_size=m.geom_size[palm].copy(),
       target_unit_inertia=_box_unit_inertia(2 * half),
       target_mass0=float(m.body_mass[target]),
   )
