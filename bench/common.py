@@ -6,6 +6,7 @@ import contextlib
 import csv
 import datetime
 import fcntl
+import json
 import os
 import platform
 import shlex
@@ -137,3 +138,16 @@ def time_chunks(trainer, ts, chunks):
       times.append(time.perf_counter() - t0)
       upd.append(int(ts.agent.updates) - u0)
   return compile_s, float(np.median(times)), float(np.median(upd))
+
+
+def parse_overrides(items) -> dict:
+  """name=JSON items (--agent_set, --env_set) as a flat mapping; JSON lists become tuples."""
+  out = {}
+  for item in items:
+    k, _, v = item.partition("=")
+    try:
+      value = json.loads(v) if v not in ("true", "false") else v == "true"
+    except ValueError:
+      raise ValueError(f"{item!r}: the value after = must be JSON (a number, true/false, \"text\", [a, b])") from None
+    out[k] = tuple(value) if isinstance(value, list) else value
+  return out

@@ -103,22 +103,10 @@ def _train_config(out: str):
     return RunConfig.from_saved(json.load(f)).train
 
 
-def _parse_overrides(items):
-  out = {}
-  for item in items:
-    k, _, v = item.partition("=")
-    try:
-      value = json.loads(v) if v not in ("true", "false") else v == "true"
-    except ValueError:
-      raise ValueError(f"{item!r}: the value after = must be JSON (a number, true/false, \"text\", [a, b])") from None
-    out[k] = tuple(value) if isinstance(value, list) else value
-  return out
-
-
 def nested_overrides(items) -> dict:
   """--env_set's name=JSON items as a nested mapping: a.b=1 -> {"a": {"b": 1}}."""
   out = {}
-  for k, v in _parse_overrides(items).items():
+  for k, v in common.parse_overrides(items).items():
     *path, leaf = k.split(".")
     node = out
     for part in path:
@@ -165,7 +153,7 @@ def main(_):
                heldout_episodes=FLAGS.final_episodes)
   if FLAGS.checkpoint_every is not None:
     train["checkpoint_every"] = FLAGS.checkpoint_every
-  agent = _parse_overrides(FLAGS.agent_set)
+  agent = common.parse_overrides(FLAGS.agent_set)
   agent.update({k: getattr(FLAGS, k) for k in ("batch_size", "utd", "learning_starts", "buffer_size")
               if getattr(FLAGS, k) is not None})
   try:

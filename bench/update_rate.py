@@ -48,6 +48,8 @@ flags.DEFINE_integer("obs_size", 40, "Observation size (40: tactile).")
 flags.DEFINE_integer("buffer", 200_000, "Filled replay transitions sampled from.")
 flags.DEFINE_string("code_root", "", "Checkout whose mjx_capture is timed (default: this one).")
 flags.DEFINE_string("tag", "", "Suffix of the benchmark name.")
+flags.DEFINE_multi_string("agent_set", [], "Another learner config field as name=JSON value, repeatable: "
+                          "--agent_set=flat_optimizer=true --agent_set=network_precision=\"default\".")
 flags.DEFINE_string("out", "", "Append rows to this results.csv ('' = print only).")
 
 
@@ -56,7 +58,10 @@ def learner_config(batch: int):
 
   section = "agent" if "agent" in config.PRESETS["paper"] else "sac"  # checkouts before issue 13
   hidden = tuple(int(h) for h in FLAGS.hidden)
-  cfg = config.preset(FLAGS.preset, **{section: {"batch_size": batch, "actor_hidden": hidden,
+  from bench import common
+
+  cfg = config.preset(FLAGS.preset, **{section: {**common.parse_overrides(FLAGS.agent_set),
+                                                 "batch_size": batch, "actor_hidden": hidden,
                                                  "critic_hidden": hidden, "critic_layer_norm": FLAGS.layer_norm,
                                                  "buffer_size": max(FLAGS.buffer, batch)}})
   return cfg.agent

@@ -168,3 +168,44 @@ def test_sac_learns_point_reach_without_retracing(reach_trainer):
   assert int(ts.agent.updates) == (iters - first + 1) * 4
   # Optimal mean per-step reward is ~0.9 (the first steps are spent reaching the origin).
   assert before < 0.5 and after > 0.8, (before, after)
+
+
+def test_flat_optimizer_takes_the_same_steps_as_per_leaf_adam():
+  """optax.flatten's Adam on the raveled parameters is the per-leaf Adam, element for element:
+  after 50 updates of a probe fit the actor, both critics, their targets and the temperature
+  agree to float rounding."""
+  import dataclasses
+
+  def mk(k):
+    o = jax.random.uniform(k, (256, 1), minval=-1)
+    return _batch(o, jax.random.uniform(jax.random.fold_in(k, 1), (256, 1), minval=-1), o[:, 0],
+                  o, jnp.full((256,), 0.9))
+
+  cfg = dataclasses.replace(PROBE, alpha_lr=3e-4, init_alpha=0.1)
+  per_leaf, _, _, _ = _fit(mk, steps=50, cfg=cfg)
+  flat, _, _, _ = _fit(mk, steps=50, cfg=dataclasses.replace(cfg, flat_optimizer=True))
+  for field in ("actor_params", "critic_params", "target_critic_params", "log_alpha"):
+    for a, b in zip(jax.tree.leaves(getattr(per_leaf, field)), jax.tree.leaves(getattr(flat, field))):
+      np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6, err_msg=field)
+  assert jax.tree.leaves(flat.critic_opt)[1].ndim == 1  # the moments are one vector
+  start = sac.init(cfg, sac.Networks(cfg, 1, 1), jax.random.split(jax.random.PRNGKey(0))[0])
+  moved = np.abs(np.asarray(jax.tree.leaves(flat.actor_params)[0]) - np.asarray(jax.tree.leaves(start.actor_params)[0]))
+  assert moved.max() > 1e-3  # the updates did something to compare
+
+
+def test_flat_optimizer_clips_by_the_same_global_norm():
+  """With gradient clipping, one sequence of gradients (some above the clip, some below) gives
+  the same parameter steps flat and per leaf. (Inside a training loop the two drift apart by
+  rounding: the norm sums in another order and Adam magnifies it where moments are small.)"""
+  params = {"a": {"w": jnp.ones((5, 3)), "b": jnp.zeros(3)}, "c": jnp.full((2, 2), 0.5)}
+  per_leaf, flat = sac._adam(1e-3, 0.5, False), sac._adam(1e-3, 0.5, True)
+  s1, s2 = per_leaf.init(params), flat.init(params)
+  for i in range(20):
+    k = jax.random.PRNGKey(i)
+    grads = jax.tree.map(lambda p, j: jax.random.normal(jax.random.fold_in(k, j), p.shape) * (0.05 if i % 2 else 3.0),
+                         params, {"a": {"w": 0, "b": 1}, "c": 2})
+    u1, s1 = per_leaf.update(grads, s1, params)
+    u2, s2 = flat.update(grads, s2, params)
+    for a, b in zip(jax.tree.leaves(u1), jax.tree.leaves(u2)):
+      np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-9)
+    assert jax.tree.structure(u2) == jax.tree.structure(params)

@@ -50,6 +50,11 @@ class SACConfig(AgentConfig):
   process default (JAX_DEFAULT_MATMUL_PRECISION, which our GPU runs set to highest for MJX's
   contact maths); "default" lets the GPU use TF32 in the networks alone (H200: 5,738 vs 4,015
   updates/s at batch 1024, bench/RESULTS.md) while the physics keeps the process's precision."""
+  flat_optimizer: bool = False
+  """Adam (and the gradient clip) run on each network's parameters raveled into one vector
+  (optax.flatten) instead of leaf by leaf: the same arithmetic, element for element, in a
+  few large kernels instead of a few per layer (issue 18's launch-bound update). False = per
+  leaf, as optax and brax do."""
   critic_atoms: int = 0
   """0 = each twin critic outputs one Q value (the paper). > 1: a distributional critic (C51, as
   FastTD3 and FastSAC use): each twin outputs a categorical distribution over this many evenly

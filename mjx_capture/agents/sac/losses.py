@@ -59,14 +59,15 @@ def learning_rate(cfg: SACConfig, lr: float):
   return optax.cosine_decay_schedule(lr, cfg.lr_decay_updates, alpha=cfg.lr_final_fraction)
 
 
-def _adam(lr, max_grad_norm: float):
+def _adam(lr, max_grad_norm: float, flat: bool):
   opt = optax.adam(lr)
-  return optax.chain(optax.clip_by_global_norm(max_grad_norm), opt) if max_grad_norm > 0 else opt
+  opt = optax.chain(optax.clip_by_global_norm(max_grad_norm), opt) if max_grad_norm > 0 else opt
+  return optax.flatten(opt) if flat else opt
 
 
 def make_optimizers(cfg: SACConfig):
-  return (_adam(learning_rate(cfg, cfg.actor_lr), cfg.max_grad_norm),
-          _adam(learning_rate(cfg, cfg.critic_lr), cfg.max_grad_norm),
+  return (_adam(learning_rate(cfg, cfg.actor_lr), cfg.max_grad_norm, cfg.flat_optimizer),
+          _adam(learning_rate(cfg, cfg.critic_lr), cfg.max_grad_norm, cfg.flat_optimizer),
           optax.adam(learning_rate(cfg, cfg.alpha_lr)))
 
 
