@@ -59,6 +59,14 @@ class RandomizationConfig:
   obs_target_pos_bias: float = 0.0
   """Sensing regime (issue 16): a per-episode offset, uniform in [-b, b] per axis, m, added to the
   observed target position for the whole episode (a biased pose estimate). 0 = off."""
+  obs_target_pos_drift: float = 0.0
+  """Sensing regime: a slowly drifting error of the observed target position, m: per axis a
+  Gauss-Markov (discrete Ornstein-Uhlenbeck) process of this stationary standard deviation,
+  started from its stationary law at reset, correlated over obs_target_drift_steps control
+  steps (a pose estimate that wanders, like a tracker's). 0 = off."""
+  obs_target_drift_steps: int = 240
+  """Correlation time of obs_target_pos_drift, in control steps (240 = 1 s at 240 Hz; an
+  episode is 500): the error's autocorrelation at this lag is 1/e."""
   obs_target_rot_noise: float = 0.0
   """Sensing regime: the observed target orientation is turned by a rotation vector uniform in
   [-n, n] per axis, rad, drawn every step (0.035-0.087 = 2-5 deg). 0 = off (exact, the paper)."""
@@ -99,6 +107,9 @@ class RandomizationConfig:
     check(0 <= self.action_noise < 1, f"action_noise must be in [0, 1), got {self.action_noise}")
     check_nonneg("obs_target_pos_bias", self.obs_target_pos_bias)
     check_nonneg("obs_target_rot_noise", self.obs_target_rot_noise)
+    check_nonneg("obs_target_pos_drift", self.obs_target_pos_drift)
+    check(isinstance(self.obs_target_drift_steps, int) and self.obs_target_drift_steps >= 1,
+          f"obs_target_drift_steps must be an integer >= 1, got {self.obs_target_drift_steps!r}")
     check(isinstance(self.obs_target_delay_steps, int) and 0 <= self.obs_target_delay_steps <= 1000,
           f"obs_target_delay_steps must be an integer in [0, 1000], got {self.obs_target_delay_steps!r}")
     check(isinstance(self.obs_target_hold_steps, int) and self.obs_target_hold_steps >= 1,

@@ -83,11 +83,51 @@ def test_sample_and_hold_with_orientation_noise():
   assert len({round(a, 6) for a in angles}) == len(set(fresh))  # one draw per refresh, held between
 
 
+def test_position_drift_is_a_gauss_markov_process_of_the_configured_law():
+  """The drift's AR(1) step, from its stationary law, against the analytic process: standard
+  deviation sigma at every step, autocorrelation rho at lag 1 and 1/e at the correlation time."""
+  sigma, tau = 0.02, 60
+  env = CaptureEnv(EnvConfig(randomization=dataclasses.replace(NOISE_FREE, obs_target_pos_drift=sigma,
+                                                               obs_target_drift_steps=tau)))
+  n, steps = 4096, 2 * tau
+
+  @jax.jit
+  def chains(key):
+    e0 = sigma * jax.random.normal(key, (n, 3))
+    step = jax.vmap(env.drift_step)
+    def f(e, k):
+      e = step(jax.random.split(k, n), e)
+      return e, e
+    _, path = jax.lax.scan(f, e0, jax.random.split(jax.random.fold_in(key, 1), steps))
+    return jnp.concatenate([e0[None], path])  # (steps + 1, n, 3)
+
+  e = np.asarray(chains(jax.random.PRNGKey(0)), np.float64).reshape(steps + 1, -1)
+  np.testing.assert_allclose(e.std(axis=1)[[0, tau, steps]], sigma, rtol=0.03)
+  corr = lambda lag: np.mean(e[0] * e[lag]) / np.sqrt(np.mean(e[0] ** 2) * np.mean(e[lag] ** 2))
+  np.testing.assert_allclose(corr(1), np.exp(-1 / tau), atol=0.002)
+  np.testing.assert_allclose(corr(tau), np.exp(-1), atol=0.03)
+  np.testing.assert_allclose(corr(2 * tau), np.exp(-2), atol=0.03)
+
+
+def test_position_drift_is_what_the_observation_is_off_by():
+  """With white noise off, the observed target position is the true one plus the episode's
+  drift state, which changes every step, slowly; off, the state carries no drift."""
+  env, (obs, pos, _, _, _) = _rollout(dataclasses.replace(NOISE_FREE, obs_target_pos_drift=0.02))
+  err = _part(env, obs, "target_pos") - pos
+  steps = np.linalg.norm(np.diff(err, axis=0), axis=1)
+  assert np.linalg.norm(err[0]) > 1e-3 and np.all(steps > 0) and steps.max() < 0.01
+  s = jax.jit(env.reset)(jax.random.PRNGKey(4))
+  np.testing.assert_allclose(np.asarray(s.info["sensing"]["drift"]), err[0], atol=1e-6)
+  assert "drift" not in CaptureEnv(EnvConfig(randomization=NOISE_FREE)).reset(jax.random.PRNGKey(4)).info["sensing"]
+
+
 def test_sensing_fields_are_validated():
   for bad, match in (({"obs_target_delay_steps": -1}, "obs_target_delay_steps"),
                      ({"obs_target_hold_steps": 0}, "obs_target_hold_steps"),
                      ({"obs_target_pos_bias": -0.01}, "obs_target_pos_bias"),
-                     ({"obs_target_rot_noise": -1.0}, "obs_target_rot_noise")):
+                     ({"obs_target_rot_noise": -1.0}, "obs_target_rot_noise"),
+                     ({"obs_target_pos_drift": -0.01}, "obs_target_pos_drift"),
+                     ({"obs_target_drift_steps": 0}, "obs_target_drift_steps")):
     with pytest.raises(ConfigError, match=match):
       RandomizationConfig(**bad)
 

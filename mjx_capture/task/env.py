@@ -178,10 +178,20 @@ class CaptureEnv(Env):
       t_lin, t_ang = jnp.zeros(3), jnp.zeros(3)
     return jnp.concatenate([t_pos, t_quat, t_lin, t_ang])
 
-  def _sensing_memory(self, estimate) -> dict:
-    """What the delay, sample-and-hold and touch trace keep at reset (info['sensing']); empty
-    when all are off, so the default state is the paper's."""
+  def drift_step(self, key, drift) -> jax.Array:
+    """One control step of the position-drift process (obs_target_pos_drift): an AR(1) update
+    e <- rho e + sigma sqrt(1 - rho^2) n, rho = exp(-1 / obs_target_drift_steps), which keeps
+    the stationary standard deviation sigma and decorrelates to 1/e over that many steps."""
+    rc = self.cfg.randomization
+    rho = float(np.exp(-1.0 / rc.obs_target_drift_steps))
+    return rho * drift + rc.obs_target_pos_drift * float(np.sqrt(1 - rho * rho)) * jax.random.normal(key, (3,))
+
+  def _sensing_memory(self, estimate, drift=None) -> dict:
+    """What the drift, delay, sample-and-hold and touch trace keep at reset (info['sensing']);
+    empty when all are off, so the default state is the paper's."""
     rc, out = self.cfg.randomization, {}
+    if drift is not None:
+      out["drift"] = drift
     if rc.obs_target_delay_steps > 0:
       out["history"] = jnp.tile(estimate, (rc.obs_target_delay_steps + 1, 1))  # oldest first
     if rc.obs_target_hold_steps > 1:
@@ -250,8 +260,10 @@ class CaptureEnv(Env):
     rc = self.cfg.randomization
     bias = (jax.random.uniform(jax.random.fold_in(k_params, 1), (3,), minval=-1) * rc.obs_target_pos_bias
             if rc.obs_target_pos_bias > 0 else zero3)
-    estimate = self._target_estimate(k_obs, data, bias)
-    sensing = self._sensing_memory(estimate)
+    drift = (rc.obs_target_pos_drift * jax.random.normal(jax.random.fold_in(k_params, 3), (3,))
+             if rc.obs_target_pos_drift > 0 else None)  # from its stationary law
+    estimate = self._target_estimate(k_obs, data, bias if drift is None else bias + drift)
+    sensing = self._sensing_memory(estimate, drift)
     obs = self._observe(g_pos, p.gripper_quat, zero3, zero3, estimate, self._no_touch())
     named = self.reward_terms(half, g_pos, p.gripper_quat, p.target_pos, p.target_quat, jnp.zeros((), bool))
     streak = rewards.streak_init()
@@ -313,8 +325,12 @@ class CaptureEnv(Env):
     streak = rewards.streak_update(state.info["streak"], reward, step,
                                    cfg.reward.success_threshold, cfg.reward.success_steps)
     truncated = (step >= cfg.episode_length) | bad
-    estimate = self._target_estimate(k_obs, data, state.info["obs_bias"])
-    seen, sensing = self._sensed(estimate, state.info["sensing"], step)
+    sensing, offset = state.info["sensing"], state.info["obs_bias"]
+    if cfg.randomization.obs_target_pos_drift > 0:
+      sensing = dict(sensing, drift=self.drift_step(jax.random.fold_in(k_obs, 7), sensing["drift"]))
+      offset = offset + sensing["drift"]
+    estimate = self._target_estimate(k_obs, data, offset)
+    seen, sensing = self._sensed(estimate, sensing, step)
     felt = data.sensordata[ids.link_touch_adr] if cfg.touch_per_link else touch
     touch_seen, sensing = self._touch_seen(felt, sensing)
     obs = self._observe(g_pos, g_quat, g_lin, g_ang, seen, touch_seen)
