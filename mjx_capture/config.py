@@ -469,8 +469,12 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # A run that fits about ten minutes of this project's 2-core CPU (README's first command).
     # 3-step returns (issue 15, session 9): 0.813 and 0.819 on 1000 episodes (seeds 0 and 1,
     # bench/RESULTS.md "Learning on the CPU") against 0.763 with 1-step returns, at no cost in time.
+    # The actor's EMA for evaluation and export (session 11): higher in each of 4 paired seeds
+    # (0.823 / 0.837 / 0.786 / 0.825 against 0.813 / 0.819 / 0.764 / 0.763; mean +0.028, paired
+    # 95% CI -0.009 to +0.065), at no cost in time: exploration still uses the current actor.
     "cpu": {"agent": {"name": "sac", "batch_size": 256, "buffer_size": 200_000, "obs_norm": True,
-                    "critic_layer_norm": True, "utd": 1 / 16, "learning_starts": 5_000, "n_step": 3},
+                    "critic_layer_norm": True, "utd": 1 / 16, "learning_starts": 5_000, "n_step": 3,
+                    "actor_ema": 0.999},
             "train": {"num_envs": 32, "total_steps": 600_000, "iters_per_chunk": 100,
                       "eval_every": 200_000, "eval_episodes": 256, "checkpoint_every": 200_000}},
 }
