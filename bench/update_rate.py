@@ -2,7 +2,7 @@
 
   python bench/update_rate.py --batch_sizes 1024,2048,4096,8192 [--updates 256] [--repeats 5]
   XLA_FLAGS=--xla_gpu_enable_command_buffer=... python bench/update_rate.py --tag cmdbuf
-  python bench/update_rate.py --code_root old_tree --tag old_code      # another checkout's learner
+  python bench/update_rate.py --code_root=old_tree --tag old_code      # another checkout's learner
 
 What is timed is the trainer's own update loop (training/trainer.py `update_loop`: draw the
 minibatches from a full replay buffer, normalise, scan the agent's update), `--updates` updates
@@ -58,9 +58,11 @@ def learner_config(batch: int):
 
   section = "agent" if "agent" in config.PRESETS["paper"] else "sac"  # checkouts before issue 13
   hidden = tuple(int(h) for h in FLAGS.hidden)
-  from bench import common
-
-  cfg = config.preset(FLAGS.preset, **{section: {**common.parse_overrides(FLAGS.agent_set),
+  overrides = {}
+  if FLAGS.agent_set:  # this checkout's bench only: --code_root's may predate parse_overrides
+    from bench import common
+    overrides = common.parse_overrides(FLAGS.agent_set)
+  cfg = config.preset(FLAGS.preset, **{section: {**overrides,
                                                  "batch_size": batch, "actor_hidden": hidden,
                                                  "critic_hidden": hidden, "critic_layer_norm": FLAGS.layer_norm,
                                                  "buffer_size": max(FLAGS.buffer, batch)}})
@@ -97,6 +99,9 @@ def make_loop(agent, batch: int):
 def main(_):
   from bench import common
   from mjx_capture import agents
+
+  if FLAGS.agent_set and FLAGS.code_root:
+    raise app.UsageError("--agent_set times this checkout's learner options; leave out --code_root")
 
   device = common.device_name()
   print(f"device: {device}  jax {jax.__version__}  code {FLAGS.code_root or 'this checkout'}  "

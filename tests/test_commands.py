@@ -80,3 +80,14 @@ def test_compile_cache_off_and_an_unusable_default_folder(monkeypatch, tmp_path,
   finally:
     for k, v in saved.items():
       jax.config.update(k, v)
+
+
+def test_importing_the_package_starts_no_jax_backend():
+  """No side effects at import: every module train.py and eval.py load leaves JAX's backends
+  uninitialised, which jax.distributed.initialize (--distributed) requires before it runs."""
+  code = ("import mjx_capture.commands.train, mjx_capture.commands.evaluate, mjx_capture.training.loop, "
+          "mjx_capture.task.scripted, mjx_capture.task.failures, mjx_capture.render\n"
+          "from jax._src import xla_bridge\n"
+          "assert not xla_bridge.backends_are_initialized(), 'a module started a JAX backend at import'\n")
+  r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+  assert r.returncode == 0, r.stderr[-2000:]

@@ -103,3 +103,23 @@ def test_distance_from_is_validated():
   assert "\n" not in str(e.value)
   with pytest.raises(ConfigError, match="palm_distance_offset"):
     dataclasses.replace(RewardConfig(), palm_distance_offset=-0.01)
+
+
+def test_a_scene_without_a_palm_box_loads_but_refuses_the_palm_reward(tmp_path):
+  """Only the palm-distance reward needs the box geom "palm": another scene (model_path)
+  without one loads and steps as before, and distance_from=palm is refused in one line."""
+  from mjx_capture.task import scene as scene_lib
+
+  xml = open(scene_lib.DEFAULT_MODEL).read()
+  renamed = xml.replace('<geom name="palm"', '<geom name="palm_plate"')
+  assert renamed != xml
+  path = tmp_path / "scene.xml"
+  path.write_text(renamed)
+  sc = scene_lib.load_scene(EnvConfig(model_path=str(path)), mjx_impl=None)
+  assert sc.palm_pos is None
+  env = CaptureEnv(EnvConfig(model_path=str(path)))
+  s = jax.jit(env.step)(jax.jit(env.reset)(jax.random.PRNGKey(0)), jnp.zeros(6))
+  assert np.isfinite(float(s.reward))
+  with pytest.raises(ValueError, match="distance_from=palm needs a box geom 'palm'") as e:
+    scene_lib.load_scene(EnvConfig(model_path=str(path), reward=RewardConfig(distance_from="palm")), mjx_impl=None)
+  assert "\n" not in str(e.value)

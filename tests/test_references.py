@@ -220,13 +220,13 @@ def test_model_for_episode_mass_equals_c_mujoco_set_const(env):
   and dof's inverse weight (only the target's should move), at the ends and inside the range."""
   sc, t = env.scene, env.scene.ids.target_body
   lo, hi = env.cfg.randomization.target_mass_range
-  model_for_mass = jax.jit(env.model_for_episode)
+  model_for_episode = jax.jit(env.model_for_episode)
   for mass in (lo, hi, sc.target_mass0, lo + 0.137 * (hi - lo), lo + 0.81 * (hi - lo)):
     m = sc.mj_model.__copy__()
     m.body_mass[t] = mass
     m.body_inertia[t] = mass * sc.target_unit_inertia
     mujoco.mj_setConst(m, mujoco.MjData(m))
-    mx = model_for_mass(jnp.float32(mass))
+    mx = model_for_episode(jnp.float32(mass))
     for field in ("body_mass", "body_inertia", "body_invweight0", "dof_invweight0"):
       np.testing.assert_allclose(np.asarray(getattr(mx, field)), getattr(m, field), rtol=1e-5, atol=1e-7,
                                  err_msg=f"{field} at mass {mass}")

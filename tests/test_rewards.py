@@ -11,9 +11,9 @@ IDENT = jnp.array([1.0, 0, 0, 0])
 
 
 def _terms(env, g_pos, g_quat, t_pos, t_quat, contact=False):
-  return {k: float(v) for k, v in rewards.terms(env.reward_geometry, jnp.asarray(g_pos, jnp.float32), g_quat,
-                                                jnp.asarray(t_pos, jnp.float32), t_quat,
-                                                jnp.asarray(contact)).items()}
+  return {k: float(v) for k, v in env.reward_terms(None, jnp.asarray(g_pos, jnp.float32), g_quat,
+                                                   jnp.asarray(t_pos, jnp.float32), t_quat,
+                                                   jnp.asarray(contact)).items()}
 
 
 def test_terms_hit_both_ends(clean_env):
@@ -43,7 +43,7 @@ def test_total_is_bounded_on_random_states(clean_env):
   q = jax.random.normal(k[2], (n, 2, 4))
   q = q / jnp.linalg.norm(q, axis=-1, keepdims=True)
   c = jax.random.bernoulli(k[3], 0.5, (n,))
-  f = jax.jit(jax.vmap(lambda a, b, c_, d, e: rewards.total(rewards.terms(env.reward_geometry, a, b, c_, d, e))))
+  f = jax.jit(jax.vmap(lambda a, b, c_, d, e: rewards.total(env.reward_terms(None, a, b, c_, d, e))))
   tot = np.asarray(f(g_pos, q[:, 0], t_pos, q[:, 1], c))
   assert tot.min() >= -1.0 and tot.max() <= 3.0
   assert tot.max() > 1.0 and tot.min() < 0.0

@@ -121,6 +121,31 @@ def test_position_drift_is_what_the_observation_is_off_by():
   assert "drift" not in CaptureEnv(EnvConfig(randomization=NOISE_FREE)).reset(jax.random.PRNGKey(4)).info["sensing"]
 
 
+def test_regime_draws_are_independent_of_the_episode_start():
+  """The bias, the drift's start and the box size come from streams of their own: over 4096
+  resets none correlates with the start draws (yaw, spin rate, speed, mass), and turning them on
+  leaves those draws as they were."""
+  rc = dataclasses.replace(NOISE_FREE, target_yaw_range=(-1.0, 1.0), target_ang_vel_max=0.1,
+                           obs_target_pos_bias=0.02, obs_target_pos_drift=0.02,
+                           target_side_range=(0.15, 0.25), target_thickness_range=(0.02, 0.08))
+  keys = jax.random.split(jax.random.PRNGKey(8), 4096)
+  s = jax.jit(jax.vmap(CaptureEnv(EnvConfig(randomization=rc)).reset))(keys)
+  plain = jax.jit(jax.vmap(CaptureEnv(EnvConfig(randomization=dataclasses.replace(
+      NOISE_FREE, target_yaw_range=(-1.0, 1.0), target_ang_vel_max=0.1))).reset))(keys)
+  np.testing.assert_array_equal(np.asarray(s.pipeline_state.qpos), np.asarray(plain.pipeline_state.qpos))
+  np.testing.assert_array_equal(np.asarray(s.pipeline_state.qvel), np.asarray(plain.pipeline_state.qvel))
+  qpos, qvel = np.asarray(s.pipeline_state.qpos, np.float64), np.asarray(s.pipeline_state.qvel, np.float64)
+  start = {"yaw": 2 * np.arctan2(qpos[:, 6], qpos[:, 3]), "spin": np.linalg.norm(qvel[:, 3:6], axis=1),
+           "vx": qvel[:, 0], "vy": qvel[:, 1], "mass": np.asarray(s.info["target_mass"], np.float64)}
+  regime = {"bias": np.asarray(s.info["obs_bias"]), "drift": np.asarray(s.info["sensing"]["drift"]),
+            "size": np.asarray(s.info["target_half_size"])}
+  for rname, r in regime.items():
+    for axis in range(3):
+      for sname, x in start.items():
+        c = np.corrcoef(r[:, axis], x)[0, 1]
+        assert abs(c) < 0.07, f"{rname}[{axis}] correlates with {sname}: {c:.3f}"
+
+
 def test_sensing_fields_are_validated():
   for bad, match in (({"obs_target_delay_steps": -1}, "obs_target_delay_steps"),
                      ({"obs_target_hold_steps": 0}, "obs_target_hold_steps"),

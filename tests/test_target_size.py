@@ -2,6 +2,7 @@
 reward geometry against the scene built for it, the observation blind to it, the draws."""
 
 import dataclasses
+import itertools
 
 import jax
 import jax.numpy as jnp
@@ -31,15 +32,22 @@ def sized_env():
 
 
 def _c_model_for(env, mass, half):
-  """The scene compiled by C MuJoCo with this box, its target mass set and constants redone."""
+  """The scene compiled by C MuJoCo with this box, its target mass set (the inertia C derived
+  from the box scaled with it, as a change of density does) and its constants redone."""
   m = load_scene(dataclasses.replace(env.cfg, target_size=tuple(2 * np.asarray(half, float))),
                  mjx_impl=None).mj_model
   t = env.scene.ids.target_body
-  a, b, c = 2 * np.asarray(half, float)
+  m.body_inertia[t] *= mass / m.body_mass[t]
   m.body_mass[t] = mass
-  m.body_inertia[t] = mass * np.array([b * b + c * c, a * a + c * c, a * a + b * b]) / 12.0
   mujoco.mj_setConst(m, mujoco.MjData(m))
   return m
+
+
+# Model fields the episode's model leaves at the compiled values, and why that is safe: MJX reads
+# no `stat` entry; body_subtreemass and dof_M0 only for subtree-velocity sensors (none here);
+# cameras' and lights' centre-of-mass offsets only for rendering; site_pos differs at the capture
+# site alone, whose episode position the reward takes from reward_geometry_for (tested below).
+UNCHANGED_BY_DESIGN = (".stat.", ".body_subtreemass", ".dof_M0", ".cam_poscom0", ".light_poscom0", ".site_pos")
 
 
 CASES = [(10.0, (0.075, 0.125, 0.04)), (100.0, (0.125, 0.075, 0.01)), (37.3, (0.1, 0.1, 0.02)),
@@ -48,15 +56,25 @@ CASES = [(10.0, (0.075, 0.125, 0.04)), (100.0, (0.125, 0.075, 0.01)), (37.3, (0.
 
 @pytest.mark.parametrize("mass, half", CASES)
 def test_episode_model_equals_c_mujoco_compiled_at_that_size(sized_env, mass, half):
-  """Every field the size changes (the box, its bounds, inertia, inverse weights) as C MuJoCo's
-  compiler and mj_setConst give them for a scene built with that box; all others unchanged."""
+  """Every array of the episode's MJX model equals mjx.put_model of the scene C MuJoCo compiles
+  with that box (its inertia, inverse weights, box size and bounds included), but for the few
+  fields left compiled by design."""
+  from mujoco import mjx
+
   env = sized_env.env
   mx = jax.jit(env.model_for_episode)(jnp.float32(mass), jnp.asarray(half, jnp.float32))
-  m = _c_model_for(env, mass, half)
-  for field in ("geom_size", "geom_rbound", "geom_aabb", "body_mass", "body_inertia", "body_invweight0",
-                "dof_invweight0", "body_ipos", "body_iquat", "geom_pos"):
-    np.testing.assert_allclose(np.asarray(getattr(mx, field)), getattr(m, field), rtol=2e-5, atol=1e-7,
-                               err_msg=f"{field} at mass {mass}, half size {half}")
+  ref = mjx.put_model(_c_model_for(env, mass, half), impl="jax")
+  named = lambda model: {jax.tree_util.keystr(p): np.asarray(v)
+                         for p, v in jax.tree_util.tree_flatten_with_path(model)[0]}
+  got, want = named(mx), named(ref)
+  assert got.keys() == want.keys() and len(got) > 100
+  compared = 0
+  for k in got:
+    if any(k.startswith(prefix) for prefix in UNCHANGED_BY_DESIGN):
+      continue
+    np.testing.assert_allclose(got[k], want[k], rtol=2e-5, atol=1e-7, err_msg=f"{k} at mass {mass}, half {half}")
+    compared += 1
+  assert compared > 100
 
 
 def test_reward_geometry_equals_the_scene_built_for_that_box(sized_env):
@@ -71,16 +89,24 @@ def test_reward_geometry_equals_the_scene_built_for_that_box(sized_env):
   assert env.reward_geometry_for(None) is env.reward_geometry
 
 
-@pytest.mark.parametrize("half", [(0.125, 0.075, 0.04), (0.075, 0.125, 0.01)])
-def test_capture_point_leaves_the_clearance_in_c_mujoco(sized_env, half):
-  """With the box centred at the episode's capture point (gripper at the origin), C MuJoCo's
-  own distance from the palm to the box is the configured clearance."""
+TURNED = (float(np.cos(np.pi / 8)), 0.0, 0.0, -float(np.sin(np.pi / 8)))  # -45 deg about z
+
+
+@pytest.mark.parametrize("half, capture_quat", [((0.125, 0.075, 0.04), (1.0, 0.0, 0.0, 0.0)),
+                                                ((0.075, 0.125, 0.01), (1.0, 0.0, 0.0, 0.0)),
+                                                ((0.12, 0.08, 0.03), TURNED)])
+def test_capture_point_leaves_the_clearance_in_c_mujoco(sized_env, half, capture_quat):
+  """With the box at the episode's capture pose (gripper at the origin), C MuJoCo's own
+  distance from the palm to the box is the configured clearance, also for a capture orientation
+  turned 45 degrees, where the box reaches forward with a corner."""
   env = sized_env.env
+  if capture_quat != (1.0, 0.0, 0.0, 0.0):
+    env = CaptureEnv(dataclasses.replace(env.cfg, reward=dataclasses.replace(env.cfg.reward, capture_quat=capture_quat)))
   m = _c_model_for(env, 50.0, half)
   d = mujoco.MjData(m)
   d.mocap_pos[0], d.mocap_quat[0] = 0, [1, 0, 0, 0]
   d.qpos[:3] = np.asarray(env.reward_geometry_for(jnp.asarray(half, jnp.float32)).capture_pos)
-  d.qpos[3:7] = [1, 0, 0, 0]
+  d.qpos[3:7] = capture_quat  # the target's orientation when captured by the unrotated gripper
   mujoco.mj_forward(m, d)
   palm = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "palm")
   dist = mujoco.mj_geomDistance(m, d, palm, env.scene.ids.target_geom, 1.0, None)
@@ -161,15 +187,14 @@ def test_scripted_controller_captures_boxes_at_the_ends_of_the_ranges():
   """The privileged controller, steering to each episode's capture point, captures without
   contact whether the box is thin and small or thick and large: the regime keeps the task
   possible."""
-  n = 6
+  corners = jnp.array(list(itertools.product((0.075, 0.125), (0.075, 0.125), (0.01, 0.04))))
+  n = len(corners)
   env = CaptureEnv(_sized())
 
   @jax.jit
   def rollout(key):
     s = jax.vmap(env.reset)(jax.random.split(key, n))
-    ends = jnp.array([[0.075, 0.075, 0.01], [0.125, 0.125, 0.04], [0.075, 0.125, 0.04],
-                      [0.125, 0.075, 0.01], [0.125, 0.125, 0.01], [0.075, 0.075, 0.04]])
-    s.info["target_half_size"] = ends
+    s.info["target_half_size"] = corners
 
     def f(s, _):
       s = jax.vmap(env.step)(s, jax.vmap(lambda x: scripted.action(env, x))(s))
@@ -194,3 +219,23 @@ def test_bad_size_ranges_are_refused_in_one_line(field, value, words):
   assert "\n" not in str(e.value)
   assert not RandomizationConfig().randomizes_target_size
   assert RandomizationConfig(target_thickness_range=THICKNESS).randomizes_target_size
+
+
+def test_failure_reach_bound_holds_for_every_box_the_ranges_draw(sized_env):
+  """failures.Rules' never-reached distance is an upper bound for each drawn box, not only for
+  the nominal one, and the start states carry the box's size."""
+  from mjx_capture.task import failures
+
+  env = sized_env.env
+  rules = failures.Rules.for_env(env)
+  nominal = failures.Rules.for_env(CaptureEnv(EnvConfig(tactile=True, randomization=NOISE_FREE)))
+  assert rules.reach_distance_m > nominal.reach_distance_m
+  s = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(2), 64))
+  for half in np.asarray(s.info["target_half_size"]):
+    geom = env.reward_geometry_for(jnp.asarray(half))
+    own = failures.reach_distance(env.scene.hull_vertices, np.asarray(geom.capture_pos), np.asarray(geom.key_points))
+    assert own <= rules.reach_distance_m + 1e-9
+  start = failures.start_states(env, jax.random.PRNGKey(2), 64)
+  assert start["target_thickness_m"].min() >= THICKNESS[0] and start["target_thickness_m"].max() <= THICKNESS[1]
+  assert "target_side_m" not in failures.start_states(CaptureEnv(EnvConfig(randomization=NOISE_FREE)),
+                                                      jax.random.PRNGKey(2), 4)

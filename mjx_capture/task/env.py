@@ -23,7 +23,7 @@ from mujoco import mjx
 
 from mjx_capture.config import EnvConfig
 from mjx_capture.task import contacts, geometry, observation, randomize, rewards
-from mjx_capture.task.scene import Scene, approach_row, load_scene
+from mjx_capture.task.scene import Scene, approach_weights, load_scene
 
 ACTION_SIZE = 6  # translation (3) and rotation vector (3) of the gripper, body frame
 
@@ -44,6 +44,10 @@ EPISODE_METRICS: dict[str, str | None] = {
 }
 
 
+def _maybe_array(x):
+  return None if x is None else jnp.asarray(x, jnp.float32)
+
+
 class CaptureEnv(Env):
   """Free-floating gripper approaching a drifting box target (paper Sec. III)."""
 
@@ -59,9 +63,9 @@ class CaptureEnv(Env):
         hull_a=jnp.asarray(sc.hull_a, jnp.float32),
         hull_b=jnp.asarray(sc.hull_b, jnp.float32),
         key_points=jnp.asarray(sc.key_points, jnp.float32),
-        palm_pos=jnp.asarray(sc.palm_pos, jnp.float32),
-        palm_rot=jnp.asarray(sc.palm_rot, jnp.float32),
-        palm_half=jnp.asarray(sc.palm_half_size, jnp.float32),
+        palm_pos=_maybe_array(sc.palm_pos),
+        palm_rot=_maybe_array(sc.palm_rot),
+        palm_half=_maybe_array(sc.palm_half_size),
         target_half=jnp.asarray(sc.target_half_size, jnp.float32),
     )
     m = sc.mj_model
@@ -73,13 +77,13 @@ class CaptureEnv(Env):
     # For a size regime (RandomizationConfig.target_side_range / target_thickness_range): the key
     # point lattice of a unit half-size box, and the capture point's dependence on the box. The
     # scene puts the captured box's centre clearance + its approach-axis half extent in front of
-    # the palm (scene._patched_spec); that extent is |row . half| for the capture orientation.
+    # the palm (scene._patched_spec), an extent linear in the half sizes (scene.approach_weights).
     self._unit_key_points = jnp.asarray(
         geometry.np_key_point_lattice(cfg.reward.key_point_lattice, np.ones(3)), jnp.float32)
-    row = approach_row(cfg)
-    self._approach_row = jnp.asarray(row, jnp.float32)
+    weights = approach_weights(cfg)
+    self._approach_weights = jnp.asarray(weights, jnp.float32)
     self._capture_base = jnp.asarray(
-        sc.capture_pos - np.array([0.0, abs(row @ sc.target_half_size), 0.0]), jnp.float32)
+        sc.capture_pos - np.array([0.0, weights @ sc.target_half_size, 0.0]), jnp.float32)
 
   # ------------------------------------------------------------------ brax Env interface
   @property
@@ -136,7 +140,7 @@ class CaptureEnv(Env):
     point lattice over it, and the capture point that leaves the clearance in front of it."""
     if half_size is None:
       return self.reward_geometry
-    extent = jnp.abs(self._approach_row @ half_size)
+    extent = self._approach_weights @ half_size
     return self.reward_geometry._replace(key_points=self._unit_key_points * half_size,
                                          capture_pos=self._capture_base.at[1].add(extent), target_half=half_size)
 
@@ -258,9 +262,10 @@ class CaptureEnv(Env):
         mocap_quat=self._template.mocap_quat.at[ids.mocap].set(p.gripper_quat))
     zero3 = jnp.zeros(3)
     rc = self.cfg.randomization
-    bias = (jax.random.uniform(jax.random.fold_in(k_params, 1), (3,), minval=-1) * rc.obs_target_pos_bias
+    bias = (jax.random.uniform(jax.random.fold_in(k_params, randomize.STREAM_BIAS), (3,), minval=-1)
+            * rc.obs_target_pos_bias
             if rc.obs_target_pos_bias > 0 else zero3)
-    drift = (rc.obs_target_pos_drift * jax.random.normal(jax.random.fold_in(k_params, 3), (3,))
+    drift = (rc.obs_target_pos_drift * jax.random.normal(jax.random.fold_in(k_params, randomize.STREAM_DRIFT), (3,))
              if rc.obs_target_pos_drift > 0 else None)  # from its stationary law
     estimate = self._target_estimate(k_obs, data, bias if drift is None else bias + drift)
     sensing = self._sensing_memory(estimate, drift)
@@ -327,7 +332,8 @@ class CaptureEnv(Env):
     truncated = (step >= cfg.episode_length) | bad
     sensing, offset = state.info["sensing"], state.info["obs_bias"]
     if cfg.randomization.obs_target_pos_drift > 0:
-      sensing = dict(sensing, drift=self.drift_step(jax.random.fold_in(k_obs, 7), sensing["drift"]))
+      sensing = dict(sensing, drift=self.drift_step(jax.random.fold_in(k_obs, randomize.STREAM_DRIFT),
+                                                    sensing["drift"]))
       offset = offset + sensing["drift"]
     estimate = self._target_estimate(k_obs, data, offset)
     seen, sensing = self._sensed(estimate, sensing, step)

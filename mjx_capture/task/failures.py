@@ -89,10 +89,12 @@ PUSH_DV = 0.083
 # (1/240 s) is shorter than any correction the policy can make; it measures how much of the
 # failure is the streak rule's all-or-nothing count rather than a lost hold.
 NEAR_MISS_GAP = 1
-# The start quantities a summary relates the causes to (start_states' keys).
-START_KEYS = ("start_distance_m", "start_angle_rad", "target_speed", "target_recede_speed", "target_mass")
+# The start quantities a summary relates the causes to (start_states' keys; the box's sizes only
+# under a size regime).
+START_KEYS = ("start_distance_m", "start_angle_rad", "target_speed", "target_recede_speed", "target_mass",
+              "target_side_m", "target_thickness_m")
 START_UNITS = {"start_distance_m": "m", "start_angle_rad": "rad", "target_speed": "m/s",
-               "target_recede_speed": "m/s", "target_mass": "kg"}
+               "target_recede_speed": "m/s", "target_mass": "kg", "target_side_m": "m", "target_thickness_m": "m"}
 # How an episode held the target, medians over its good steps (classify's output): a hold far from
 # the capture pose sits near the hull's edge, where a small motion loses the enclosure.
 HOLD_KEYS = ("hold_distance_m", "hold_angle_rad", "hold_rel_speed")
@@ -117,10 +119,21 @@ class Rules:
   def for_env(cls, env, push_dv: float = PUSH_DV) -> "Rules":
     """From a CaptureEnv: its success rule, control step and scene geometry."""
     cfg, sc = env.cfg, env.scene
+    reach = reach_distance(sc.hull_vertices, sc.capture_pos, sc.key_points)
+    if cfg.randomization.randomizes_target_size:
+      import jax.numpy as jnp  # the env is built, so JAX is; this module stays NumPy otherwise
+
+      from mjx_capture.task import randomize
+      # A bound for every box the ranges draw: the largest box's key points, and the capture
+      # point at both ends of its range (the farthest hull vertex is convex in it).
+      small, large = randomize.half_size_bounds(cfg.randomization, sc.target_half_size)
+      points = np.asarray(env.reward_geometry_for(jnp.asarray(large, jnp.float32)).key_points)
+      reach = max(reach_distance(sc.hull_vertices, np.asarray(env.reward_geometry_for(
+          jnp.asarray(h, jnp.float32)).capture_pos), points) for h in (small, large))
     return cls(episode_length=cfg.episode_length, success_steps=cfg.reward.success_steps,
                success_threshold=cfg.reward.success_threshold, term_scales=tuple(cfg.reward.term_scales),
                control_dt=cfg.control_dt,
-               reach_distance_m=reach_distance(sc.hull_vertices, sc.capture_pos, sc.key_points),
+               reach_distance_m=reach,
                push_dv=push_dv, target_qpos=int(sc.ids.target_qpos))
 
   @property
@@ -291,11 +304,15 @@ def start_states(env, key, num_episodes: int) -> dict:
   vel = np.asarray(s.pipeline_state.qvel[:, ids.target_qvel:ids.target_qvel + 3], np.float64)
   gripper = np.asarray(s.pipeline_state.mocap_pos[:, ids.mocap], np.float64)
   away = (pos - gripper) / np.linalg.norm(pos - gripper, axis=1, keepdims=True)
-  return {"target_pos": pos, "target_linvel": vel, "gripper_pos": gripper,
-          "start_distance_m": np.asarray(s.metrics["distance_m"], np.float64),
-          "start_angle_rad": np.asarray(s.metrics["angle_rad"], np.float64),
-          "target_speed": np.linalg.norm(vel, axis=1), "target_recede_speed": (vel * away).sum(axis=1),
-          "target_mass": np.asarray(s.info["target_mass"], np.float64)}
+  out = {"target_pos": pos, "target_linvel": vel, "gripper_pos": gripper,
+         "start_distance_m": np.asarray(s.metrics["distance_m"], np.float64),
+         "start_angle_rad": np.asarray(s.metrics["angle_rad"], np.float64),
+         "target_speed": np.linalg.norm(vel, axis=1), "target_recede_speed": (vel * away).sum(axis=1),
+         "target_mass": np.asarray(s.info["target_mass"], np.float64)}
+  if "target_half_size" in s.info:  # a size regime: the drawn box (mean long side, thickness)
+    half = np.asarray(s.info["target_half_size"], np.float64)
+    out.update(target_side_m=half[:, :2].sum(axis=1), target_thickness_m=2 * half[:, 2])
+  return out
 
 
 def _median(x: np.ndarray) -> float:

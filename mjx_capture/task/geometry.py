@@ -91,26 +91,38 @@ def closest_point_on_box(point: jax.Array, center: jax.Array, rot: jax.Array,
   return center + rot @ jnp.clip(local, -half_size, half_size)
 
 
-_SIGNS = jnp.array([[sx, sy, sz] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0) for sz in (-1.0, 1.0)])
-
-
-def _box_corners(center, rot, half):
-  return center + (_SIGNS * half) @ rot.T  # (8, 3)
-
-
-def _box_edges(center, rot, half):
-  """The 12 edges of a box as segment end points, (12, 3) each: for each axis k, the 4 edges
-  along it."""
-  starts, ends = [], []
+def _unit_box_edges() -> tuple[np.ndarray, np.ndarray]:
+  """The 12 edges of the box [-1, 1]^3 as segment end points, (12, 3) each: for each axis k,
+  the 4 edges along it."""
+  starts = []
   for k in range(3):
     others = [i for i in range(3) if i != k]
     for si in (-1.0, 1.0):
       for sj in (-1.0, 1.0):
-        lo = jnp.zeros(3).at[others[0]].set(si).at[others[1]].set(sj).at[k].set(-1.0)
+        lo = np.zeros(3)
+        lo[others[0]], lo[others[1]], lo[k] = si, sj, -1.0
         starts.append(lo)
-        ends.append(lo.at[k].set(1.0))
-  starts, ends = jnp.stack(starts) * half, jnp.stack(ends) * half
-  return center + starts @ rot.T, center + ends @ rot.T
+  starts = np.stack(starts)
+  ends = starts + 2.0 * np.repeat(np.eye(3), 4, axis=0)
+  return starts, ends
+
+
+# Host constants (NumPy: importing this module must not start a JAX backend, which
+# jax.distributed.initialize forbids before it runs).
+_CORNERS = np.array([[sx, sy, sz] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0) for sz in (-1.0, 1.0)])
+_EDGE_STARTS, _EDGE_ENDS = _unit_box_edges()
+
+
+def _scaled(unit: np.ndarray, half) -> jax.Array:
+  return jnp.asarray(unit, jnp.float32) * jnp.asarray(half)
+
+
+def _box_corners(center, rot, half):
+  return center + _scaled(_CORNERS, half) @ rot.T  # (8, 3)
+
+
+def _box_edges(center, rot, half):
+  return center + _scaled(_EDGE_STARTS, half) @ rot.T, center + _scaled(_EDGE_ENDS, half) @ rot.T
 
 
 def _segment_distance(p1, q1, p2, q2):

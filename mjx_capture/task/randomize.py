@@ -6,9 +6,18 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from mjx_capture.config import RandomizationConfig
 from mjx_capture.task import geometry
+
+
+# fold_in tags of the key streams the regimes add. With JAX's partitionable threefry (the default
+# since 0.5) fold_in(k, i) is split(k, n)[i], so a tag below 7 would replay one of draw()'s seven
+# streams (a bias tied to the yaw, a drift to the spin): each tag is outside every split here.
+STREAM_SIZE = 101  # draw(): the box's size
+STREAM_BIAS = 102  # CaptureEnv.reset: the per-episode position bias
+STREAM_DRIFT = 103  # CaptureEnv.reset: the drift's start; CaptureEnv.step: its innovation
 
 
 class EpisodeParams(NamedTuple):
@@ -63,9 +72,18 @@ def target_half_size(key: jax.Array, cfg: RandomizationConfig, nominal_half) -> 
   return half
 
 
+def half_size_bounds(cfg: RandomizationConfig, nominal_half) -> tuple[np.ndarray, np.ndarray]:
+  """(smallest, largest) half extents target_half_size can draw, per axis (host)."""
+  lo, hi = np.array(nominal_half, np.float64), np.array(nominal_half, np.float64)
+  for axes, rng in (((0, 1), cfg.target_side_range), ((2,), cfg.target_thickness_range)):
+    if tuple(rng) != (0.0, 0.0):
+      lo[list(axes)], hi[list(axes)] = rng[0] / 2, rng[1] / 2
+  return lo, hi
+
+
 def draw(key: jax.Array, cfg: RandomizationConfig, capture_quat: jax.Array, nominal_half) -> EpisodeParams:
-  """One episode's start. The size draw has its own key (fold_in), so turning a size regime on
-  leaves every other draw of the same key as it was."""
+  """One episode's start. The size draw has its own stream (STREAM_SIZE), so turning a size
+  regime on leaves every other draw of the same key as it was."""
   keys = jax.random.split(key, 7)
   half = jnp.asarray(cfg.target_pos_half_range)
   pos = jnp.asarray(cfg.target_pos_center) + jax.random.uniform(keys[0], (3,), minval=-1) * half
@@ -78,5 +96,5 @@ def draw(key: jax.Array, cfg: RandomizationConfig, capture_quat: jax.Array, nomi
   # The aligned gripper orientation satisfies q_g * q_capture = q_target; perturb it in a cone.
   aligned = geometry.quat_mul(target_quat, geometry.quat_conj(capture_quat))
   gripper_quat = geometry.quat_mul(aligned, rotation_in_cone(keys[6], cfg.gripper_max_angle))
-  half = target_half_size(jax.random.fold_in(key, 2), cfg, nominal_half)
+  half = target_half_size(jax.random.fold_in(key, STREAM_SIZE), cfg, nominal_half)
   return EpisodeParams(pos, target_quat, linvel, angvel, mass, gripper_quat, half)

@@ -44,9 +44,9 @@ def palm_distance(geom: RewardGeometry, gripper_pos, gripper_rot, target_pos, ta
 
 
 def terms(geom: RewardGeometry, gripper_pos, gripper_quat, target_pos, target_quat,
-          in_contact, distance_from: str = "capture_point", palm_distance_offset: float = 0.04) -> dict[str, jax.Array]:
+          in_contact, distance_from: str, palm_distance_offset: float) -> dict[str, jax.Array]:
   """The four named reward terms, from the true (noise-free) state (distance_from,
-  palm_distance_offset: RewardConfig's)."""
+  palm_distance_offset: RewardConfig's, passed by CaptureEnv.reward_terms)."""
   rg = geometry.quat_to_mat(gripper_quat)
   rt = geometry.quat_to_mat(target_quat)
   capture = gripper_pos + rg @ geom.capture_pos

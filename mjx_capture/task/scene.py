@@ -68,9 +68,9 @@ class Scene:
   capture_pos: np.ndarray  # (3,) capture point, gripper frame
   palm_front_pos: np.ndarray  # (3,) gripper frame
   target_half_size: np.ndarray  # (3,)
-  palm_pos: np.ndarray  # (3,) palm box centre, gripper frame
-  palm_rot: np.ndarray  # (3, 3) palm box orientation, gripper frame
-  palm_half_size: np.ndarray  # (3,)
+  palm_pos: Optional[np.ndarray]  # (3,) palm box centre, gripper frame (None: the scene has none)
+  palm_rot: Optional[np.ndarray]  # (3, 3) palm box orientation, gripper frame
+  palm_half_size: Optional[np.ndarray]  # (3,)
   target_unit_inertia: np.ndarray  # (3,) box inertia per kg of mass
   target_mass0: float  # mass the model was compiled with (invweight0 refers to it)
 
@@ -80,12 +80,13 @@ def _box_unit_inertia(full: np.ndarray) -> np.ndarray:
   return np.array([b * b + c * c, a * a + c * c, a * a + b * b]) / 12.0
 
 
-def approach_row(cfg: EnvConfig) -> np.ndarray:
-  """Row 1 of the capture orientation's rotation: a captured box of half extents h reaches
-  |approach_row . h| along the approach axis (the gripper's y) from its centre."""
+def approach_weights(cfg: EnvConfig) -> np.ndarray:
+  """|row 1| of the capture orientation's rotation: a captured box of half extents h reaches
+  approach_weights @ h along the approach axis (the gripper's y) from its centre (its support
+  along that axis). The capture point is linear in h through it (env.reward_geometry_for)."""
   rot = np.zeros(9)
   mujoco.mju_quat2Mat(rot, np.asarray(cfg.reward.capture_quat, float))
-  return rot.reshape(3, 3)[1].copy()
+  return np.abs(rot.reshape(3, 3)[1])
 
 
 def _patched_spec(cfg: EnvConfig, path: str) -> mujoco.MjSpec:
@@ -111,7 +112,7 @@ def _patched_spec(cfg: EnvConfig, path: str) -> mujoco.MjSpec:
     raise ValueError(f"{path}: sites {CAPTURE_SITE!r} and {PALM_FRONT_SITE!r} are required")
   # Target centre sits clearance + half its approach-axis extent (its y in capture orientation)
   # in front of the palm face.
-  approach_extent = float(abs(approach_row(cfg) @ half))
+  approach_extent = float(approach_weights(cfg) @ half)
   capture.pos = [0.0, palm_front.pos[1] + cfg.reward.capture_clearance + approach_extent, 0.0]
   return spec
 
@@ -186,11 +187,15 @@ def load_scene(cfg: EnvConfig, mjx_impl: Optional[str] = "jax") -> Scene:
   hull_a, hull_b, hull_v = geometry.np_hull_halfspaces(np.concatenate(pts))
 
   half = np.asarray(cfg.target_size, float) / 2
-  palm = name2id(mujoco.mjtObj.mjOBJ_GEOM, PALM_GEOM)
-  if m.geom_bodyid[palm] != gripper or m.geom_type[palm] != mujoco.mjtGeom.mjGEOM_BOX:
-    raise ValueError(f"{path}: geom {PALM_GEOM!r} must be a box of body {GRIPPER_BODY!r}")
+  # The palm box is needed only by the reference regime's palm-distance reward; another scene
+  # (model_path) without one loads for every other use.
+  palm = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, PALM_GEOM)
+  palm_ok = palm >= 0 and m.geom_bodyid[palm] == gripper and m.geom_type[palm] == mujoco.mjtGeom.mjGEOM_BOX
+  if not palm_ok and cfg.reward.distance_from == "palm":
+    raise ValueError(f"{path}: distance_from=palm needs a box geom {PALM_GEOM!r} of body {GRIPPER_BODY!r}")
   palm_rot = np.zeros(9)
-  mujoco.mju_quat2Mat(palm_rot, m.geom_quat[palm])
+  if palm_ok:
+    mujoco.mju_quat2Mat(palm_rot, m.geom_quat[palm])
   mjx_model = None
   if mjx_impl is not None:
     from mujoco import mjx  # heavy import, only when a batched model is wanted
@@ -207,9 +212,9 @@ def load_scene(cfg: EnvConfig, mjx_impl: Optional[str] = "jax") -> Scene:
       capture_pos=m.site_pos[name2id(mujoco.mjtObj.mjOBJ_SITE, CAPTURE_SITE)].copy(),
       palm_front_pos=m.site_pos[name2id(mujoco.mjtObj.mjOBJ_SITE, PALM_FRONT_SITE)].copy(),
       target_half_size=half,
-      palm_pos=m.geom_pos[palm].copy(),
-      palm_rot=palm_rot.reshape(3, 3),
-      palm_half_size=m.geom_size[palm].copy(),
+      palm_pos=m.geom_pos[palm].copy() if palm_ok else None,
+      palm_rot=palm_rot.reshape(3, 3) if palm_ok else None,
+      palm_half_size=m.geom_size[palm].copy() if palm_ok else None,
       target_unit_inertia=_box_unit_inertia(2 * half),
       target_mass0=float(m.body_mass[target]),
   )

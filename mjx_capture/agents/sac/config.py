@@ -52,9 +52,10 @@ class SACConfig(AgentConfig):
   updates/s at batch 1024, bench/RESULTS.md) while the physics keeps the process's precision."""
   flat_optimizer: bool = False
   """Adam (and the gradient clip) run on each network's parameters raveled into one vector
-  (optax.flatten) instead of leaf by leaf: the same arithmetic, element for element, in a
-  few large kernels instead of a few per layer (issue 18's launch-bound update). False = per
-  leaf, as optax and brax do."""
+  (optax.flatten) instead of leaf by leaf: the same update rule in a few large kernels instead
+  of a few per layer (issue 18's launch-bound update). Without a clip the steps are the same to
+  float rounding; with one, the global norm sums in another order, so long runs drift apart by
+  rounding. False = per leaf, as optax and brax do."""
   critic_atoms: int = 0
   """0 = each twin critic outputs one Q value (the paper). > 1: a distributional critic (C51, as
   FastTD3 and FastSAC use): each twin outputs a categorical distribution over this many evenly
