@@ -8,14 +8,13 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from conftest import NOISE_FREE, Jitted
 from scipy.spatial.transform import Rotation
 
 from mjx_capture.config import EnvConfig, RewardConfig
 from mjx_capture.task import geometry
 from mjx_capture.task.env import CaptureEnv
 from mjx_capture.validation import ConfigError
-
-from conftest import NOISE_FREE, Jitted
 
 TWO_BOXES = """<mujoco><worldbody>
   <body><freejoint/><geom type="box" size="0.065 0.0525 0.0665"/></body>

@@ -9,14 +9,13 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from conftest import NOISE_FREE, Jitted
 
 from mjx_capture.config import EnvConfig, RandomizationConfig
 from mjx_capture.task import geometry, scripted
 from mjx_capture.task.env import CaptureEnv
 from mjx_capture.task.scene import load_scene
 from mjx_capture.validation import ConfigError
-
-from conftest import NOISE_FREE, Jitted
 
 SIDES, THICKNESS = (0.15, 0.25), (0.02, 0.08)
 
@@ -101,7 +100,8 @@ def test_capture_point_leaves_the_clearance_in_c_mujoco(sized_env, half, capture
   turned 45 degrees, where the box reaches forward with a corner."""
   env = sized_env.env
   if capture_quat != (1.0, 0.0, 0.0, 0.0):
-    env = CaptureEnv(dataclasses.replace(env.cfg, reward=dataclasses.replace(env.cfg.reward, capture_quat=capture_quat)))
+    reward = dataclasses.replace(env.cfg.reward, capture_quat=capture_quat)
+    env = CaptureEnv(dataclasses.replace(env.cfg, reward=reward))
   m = _c_model_for(env, 50.0, half)
   d = mujoco.MjData(m)
   d.mocap_pos[0], d.mocap_quat[0] = 0, [1, 0, 0, 0]

@@ -11,7 +11,6 @@ import numpy as np
 from mjx_capture.config import RandomizationConfig
 from mjx_capture.task import geometry
 
-
 # fold_in tags of the key streams the regimes add. With JAX's partitionable threefry (the default
 # since 0.5) fold_in(k, i) is split(k, n)[i], so a tag below 7 would replay one of draw()'s seven
 # streams (a bias tied to the yaw, a drift to the spin): each tag is outside every split here.
