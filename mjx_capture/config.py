@@ -116,14 +116,20 @@ class RandomizationConfig:
           f"obs_target_hold_steps must be an integer >= 1, got {self.obs_target_hold_steps!r}")
     for name in ("target_side_range", "target_thickness_range"):
       lo_hi = tuple(getattr(self, name))
-      if lo_hi != (0.0, 0.0):
+      if self.size_range_on(lo_hi):
         check_range(name, lo_hi)
         check(lo_hi[0] > 0, f"{name} must be (0, 0) (off) or positive sizes, got {lo_hi!r}")
+
+  @staticmethod
+  def size_range_on(lo_hi) -> bool:
+    """Whether a target-size range (target_side_range, target_thickness_range) turns its regime
+    on: (0, 0) is off. The one place that rule is written."""
+    return tuple(lo_hi) != (0.0, 0.0)
 
   @property
   def randomizes_target_size(self) -> bool:
     """True when either target-size regime is on (static: the default path is untouched)."""
-    return tuple(self.target_side_range) != (0.0, 0.0) or tuple(self.target_thickness_range) != (0.0, 0.0)
+    return self.size_range_on(self.target_side_range) or self.size_range_on(self.target_thickness_range)
 
 
 DISTANCE_FROM = ("capture_point", "palm")

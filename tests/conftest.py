@@ -14,9 +14,14 @@ from mjx_capture import cli  # noqa: E402  (imports no jax)
 cli.xla_workarounds()
 
 import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from mujoco import mjx  # noqa: E402
 
 from mjx_capture.config import EnvConfig, RandomizationConfig  # noqa: E402
+from mjx_capture.task import scripted  # noqa: E402
 from mjx_capture.task.env import CaptureEnv  # noqa: E402
 
 NOISE_FREE = RandomizationConfig(obs_target_pos_noise=0.0, obs_target_vel_noise=0.0, action_noise=0.0)
@@ -29,6 +34,51 @@ class Jitted:
     self.env = env
     self.reset = jax.jit(env.reset)
     self.step = jax.jit(env.step)
+
+
+def assert_bounce_tracks_c_mujoco(m, d, mx):
+  """The target, placed by the caller a few mm in front of the palm in C MuJoCo's (m, d), is
+  thrown at it while the gripper pushes 1 mm a step; MJX stepping `mx` from the same state
+  tracks C through the contact and the bounce (tests/test_mujoco_parity.py, test_target_size.py)."""
+  d.qvel[:3] = [0.01, -0.3, 0.02]
+  d.qvel[3:6] = [0.2, 0.1, -0.3]
+  mujoco.mj_forward(m, d)
+  dx = mjx.put_data(m, d)
+  step = jax.jit(mjx.step)
+  touched = False
+  for _ in range(40):
+    d.mocap_pos[0] += [0, 0.001, 0]
+    dx = dx.replace(mocap_pos=jnp.asarray(d.mocap_pos, jnp.float32))
+    mujoco.mj_step(m, d)
+    dx = step(mx, dx)
+    touched |= d.ncon > 0
+    # MJX's box-box collider picks its own contact-point set (C may report 1 point where MJX
+    # reports 4 at first touch), so per-step impulses differ while the momentum exchanged over
+    # the impact agrees: positions stay within 2 mm, velocities re-converge.
+    np.testing.assert_allclose(np.asarray(dx.qpos), d.qpos, atol=2e-3)
+  assert touched
+  np.testing.assert_allclose(np.asarray(dx.qvel), d.qvel, atol=5e-3)
+  assert d.qvel[1] > 0  # pushed back, away from the palm
+
+
+def scripted_rollout(env, n, key, info=None):
+  """Per-step metrics (numpy, leading axes (episode_length, n)) of n episodes from `key` under
+  the privileged scripted controller (task/scripted.py); `info` entries replace those of the
+  start states (e.g. target_half_size) before the first step."""
+
+  @jax.jit
+  def rollout(key):
+    s = jax.vmap(env.reset)(jax.random.split(key, n))
+    for k, v in (info or {}).items():
+      s.info[k] = v
+
+    def f(s, _):
+      s = jax.vmap(env.step)(s, jax.vmap(lambda x: scripted.action(env, x))(s))
+      return s, s.metrics
+    return jax.lax.scan(f, s, None, env.cfg.episode_length)
+
+  _, m = rollout(key)
+  return jax.tree.map(np.asarray, m)
 
 
 @pytest.fixture(scope="session")

@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from conftest import assert_bounce_tracks_c_mujoco
 from mujoco import mjx
 from scipy.spatial.transform import Rotation
 
@@ -161,26 +162,7 @@ def test_rollout_with_contact_matches_c_mujoco(clean_env):
   """The target drifts into the palm and bounces: MJX tracks C MuJoCo through the contact."""
   env = clean_env.env
   m, d = _contact_state(env, (0, -0.027, 0.0))  # 3 mm in front of the palm face
-  d.qvel[:3] = [0.01, -0.3, 0.02]
-  d.qvel[3:6] = [0.2, 0.1, -0.3]
-  mujoco.mj_forward(m, d)
-  mx = env.scene.mjx_model
-  dx = mjx.put_data(m, d)
-  step = jax.jit(mjx.step)
-  touched = False
-  for _ in range(40):
-    d.mocap_pos[0] += [0, 0.001, 0]
-    dx = dx.replace(mocap_pos=jnp.asarray(d.mocap_pos, jnp.float32))
-    mujoco.mj_step(m, d)
-    dx = step(mx, dx)
-    touched |= d.ncon > 0
-    # MJX's box-box collider picks its own contact-point set (C may report 1 point where MJX
-    # reports 4 at first touch), so per-step impulses differ while the momentum exchanged over
-    # the impact agrees: positions stay within 2 mm, velocities re-converge.
-    np.testing.assert_allclose(np.asarray(dx.qpos), d.qpos, atol=2e-3)
-  assert touched
-  np.testing.assert_allclose(np.asarray(dx.qvel), d.qvel, atol=5e-3)
-  assert d.qvel[1] > 0  # pushed back, away from the palm
+  assert_bounce_tracks_c_mujoco(m, d, env.scene.mjx_model)
 
 
 def test_zero_gravity_keeps_momentum(clean_env):

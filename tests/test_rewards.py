@@ -4,8 +4,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import scripted_rollout
 
-from mjx_capture.task import geometry, rewards, scripted
+from mjx_capture.task import geometry, rewards
 
 IDENT = jnp.array([1.0, 0, 0, 0])
 
@@ -78,19 +79,7 @@ def test_success_needs_200_consecutive_steps():
 def test_scripted_approach_captures_without_contact(clean_env):
   """Parking the target at the capture point earns > 2 per step without contact, and succeeds."""
   env = clean_env.env
-  n = 8
-
-  @jax.jit
-  def rollout(key):
-    s = jax.vmap(env.reset)(jax.random.split(key, n))
-
-    def f(s, _):
-      s = jax.vmap(env.step)(s, jax.vmap(lambda x: scripted.action(env, x))(s))
-      return s, s.metrics
-    return jax.lax.scan(f, s, None, env.cfg.episode_length)
-
-  _, m = rollout(jax.random.PRNGKey(5))
-  m = jax.tree.map(np.asarray, m)
+  m = scripted_rollout(env, 8, jax.random.PRNGKey(5))
   last = slice(-150, None)
   assert m["total"][last].min() > 2.0
   assert m["in_contact"][last].max() == 0.0

@@ -11,7 +11,7 @@ import pytest
 from conftest import NOISE_FREE
 
 from mjx_capture.config import ConfigError, EnvConfig, RandomizationConfig
-from mjx_capture.task import geometry, observation
+from mjx_capture.task import geometry, observation, randomize
 from mjx_capture.task.env import CaptureEnv
 
 STEPS = 11
@@ -94,7 +94,7 @@ def test_position_drift_is_a_gauss_markov_process_of_the_configured_law():
   @jax.jit
   def chains(key):
     e0 = sigma * jax.random.normal(key, (n, 3))
-    step = jax.vmap(env.drift_step)
+    step = jax.vmap(lambda k, e: randomize.drift_step(k, env.cfg.randomization, e))
     def f(e, k):
       e = step(jax.random.split(k, n), e)
       return e, e

@@ -9,10 +9,10 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
-from conftest import NOISE_FREE, Jitted
+from conftest import NOISE_FREE, Jitted, assert_bounce_tracks_c_mujoco, scripted_rollout
 
 from mjx_capture.config import EnvConfig, RandomizationConfig
-from mjx_capture.task import geometry, scripted
+from mjx_capture.task import geometry
 from mjx_capture.task.env import CaptureEnv
 from mjx_capture.task.scene import load_scene
 from mjx_capture.validation import ConfigError
@@ -124,24 +124,7 @@ def test_rollout_into_a_resized_box_matches_c_mujoco(sized_env):
   capture = np.asarray(env.reward_geometry_for(jnp.asarray(half, jnp.float32)).capture_pos)
   d.qpos[:3] = capture - [0, env.cfg.reward.capture_clearance - 0.003, 0]  # 3 mm from the palm
   d.qpos[3:7] = [1, 0, 0, 0]
-  d.qvel[:3] = [0.01, -0.3, 0.02]
-  d.qvel[3:6] = [0.2, 0.1, -0.3]
-  mujoco.mj_forward(m, d)
-  from mujoco import mjx
-  mx = env.model_for_episode(jnp.float32(mass), jnp.asarray(half, jnp.float32))
-  dx = mjx.put_data(m, d)
-  step = jax.jit(mjx.step)
-  touched = False
-  for _ in range(40):
-    d.mocap_pos[0] += [0, 0.001, 0]
-    dx = dx.replace(mocap_pos=jnp.asarray(d.mocap_pos, jnp.float32))
-    mujoco.mj_step(m, d)
-    dx = step(mx, dx)
-    touched |= d.ncon > 0
-    np.testing.assert_allclose(np.asarray(dx.qpos), d.qpos, atol=2e-3)
-  assert touched
-  np.testing.assert_allclose(np.asarray(dx.qvel), d.qvel, atol=5e-3)
-  assert d.qvel[1] > 0
+  assert_bounce_tracks_c_mujoco(m, d, env.model_for_episode(jnp.float32(mass), jnp.asarray(half, jnp.float32)))
 
 
 def test_draws_cover_the_ranges_and_leave_the_rest_of_the_start(sized_env, clean_env):
@@ -190,19 +173,7 @@ def test_scripted_controller_captures_boxes_at_the_ends_of_the_ranges():
   corners = jnp.array(list(itertools.product((0.075, 0.125), (0.075, 0.125), (0.01, 0.04))))
   n = len(corners)
   env = CaptureEnv(_sized())
-
-  @jax.jit
-  def rollout(key):
-    s = jax.vmap(env.reset)(jax.random.split(key, n))
-    s.info["target_half_size"] = corners
-
-    def f(s, _):
-      s = jax.vmap(env.step)(s, jax.vmap(lambda x: scripted.action(env, x))(s))
-      return s, s.metrics
-    return jax.lax.scan(f, s, None, env.cfg.episode_length)
-
-  _, m = rollout(jax.random.PRNGKey(5))
-  m = jax.tree.map(np.asarray, m)
+  m = scripted_rollout(env, n, jax.random.PRNGKey(5), info={"target_half_size": corners})
   assert m["success"][-1].min() == 1.0
   assert m["in_contact"][-150:].max() == 0.0
   assert m["enclosed"][-150:].min() == 1.0

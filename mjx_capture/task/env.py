@@ -182,14 +182,6 @@ class CaptureEnv(Env):
       t_lin, t_ang = jnp.zeros(3), jnp.zeros(3)
     return jnp.concatenate([t_pos, t_quat, t_lin, t_ang])
 
-  def drift_step(self, key, drift) -> jax.Array:
-    """One control step of the position-drift process (obs_target_pos_drift): an AR(1) update
-    e <- rho e + sigma sqrt(1 - rho^2) n, rho = exp(-1 / obs_target_drift_steps), which keeps
-    the stationary standard deviation sigma and decorrelates to 1/e over that many steps."""
-    rc = self.cfg.randomization
-    rho = float(np.exp(-1.0 / rc.obs_target_drift_steps))
-    return rho * drift + rc.obs_target_pos_drift * float(np.sqrt(1 - rho * rho)) * jax.random.normal(key, (3,))
-
   def _sensing_memory(self, estimate, drift=None) -> dict:
     """What the drift, delay, sample-and-hold and touch trace keep at reset (info['sensing']);
     empty when all are off, so the default state is the paper's."""
@@ -332,8 +324,8 @@ class CaptureEnv(Env):
     truncated = (step >= cfg.episode_length) | bad
     sensing, offset = state.info["sensing"], state.info["obs_bias"]
     if cfg.randomization.obs_target_pos_drift > 0:
-      sensing = dict(sensing, drift=self.drift_step(jax.random.fold_in(k_obs, randomize.STREAM_DRIFT),
-                                                    sensing["drift"]))
+      sensing = dict(sensing, drift=randomize.drift_step(jax.random.fold_in(k_obs, randomize.STREAM_DRIFT),
+                                                         cfg.randomization, sensing["drift"]))
       offset = offset + sensing["drift"]
     estimate = self._target_estimate(k_obs, data, offset)
     seen, sensing = self._sensed(estimate, sensing, step)

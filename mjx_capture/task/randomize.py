@@ -1,4 +1,5 @@
-"""Per-episode domain randomisation draws (single instance; ranges from RandomizationConfig)."""
+"""Per-episode domain randomisation draws (single instance; ranges from RandomizationConfig), and
+the per-step update of the observed position's drift."""
 
 from __future__ import annotations
 
@@ -62,10 +63,10 @@ def target_half_size(key: jax.Array, cfg: RandomizationConfig, nominal_half) -> 
   regime (target_side_range, target_thickness_range) turns on drawn uniform in their ranges."""
   half = jnp.asarray(nominal_half, jnp.float32)
   k_side, k_thick = jax.random.split(key)
-  if tuple(cfg.target_side_range) != (0.0, 0.0):
+  if cfg.size_range_on(cfg.target_side_range):
     lo, hi = cfg.target_side_range
     half = half.at[:2].set(0.5 * jax.random.uniform(k_side, (2,), minval=lo, maxval=hi))
-  if tuple(cfg.target_thickness_range) != (0.0, 0.0):
+  if cfg.size_range_on(cfg.target_thickness_range):
     lo, hi = cfg.target_thickness_range
     half = half.at[2].set(0.5 * jax.random.uniform(k_thick, minval=lo, maxval=hi))
   return half
@@ -75,9 +76,17 @@ def half_size_bounds(cfg: RandomizationConfig, nominal_half) -> tuple[np.ndarray
   """(smallest, largest) half extents target_half_size can draw, per axis (host)."""
   lo, hi = np.array(nominal_half, np.float64), np.array(nominal_half, np.float64)
   for axes, rng in (((0, 1), cfg.target_side_range), ((2,), cfg.target_thickness_range)):
-    if tuple(rng) != (0.0, 0.0):
+    if cfg.size_range_on(rng):
       lo[list(axes)], hi[list(axes)] = rng[0] / 2, rng[1] / 2
   return lo, hi
+
+
+def drift_step(key: jax.Array, cfg: RandomizationConfig, drift: jax.Array) -> jax.Array:
+  """One control step of the position-drift process (obs_target_pos_drift): an AR(1) update
+  e <- rho e + sigma sqrt(1 - rho^2) n, rho = exp(-1 / obs_target_drift_steps), which keeps
+  the stationary standard deviation sigma and decorrelates to 1/e over that many steps."""
+  rho = float(np.exp(-1.0 / cfg.obs_target_drift_steps))
+  return rho * drift + cfg.obs_target_pos_drift * float(np.sqrt(1 - rho * rho)) * jax.random.normal(key, (3,))
 
 
 def draw(key: jax.Array, cfg: RandomizationConfig, capture_quat: jax.Array, nominal_half) -> EpisodeParams:
