@@ -32,6 +32,24 @@ def renderer(model, height: int = 360, width: int = 480):
         "MUJOCO_GL=osmesa (CPU), or MUJOCO_GL=egl on a machine with a GPU driver.") from None
 
 
+def episode_model(env: CaptureEnv, traj: dict, episode: int = 0):
+  """The C model to replay `episode` of a recorded trajectory in: the scene's own, or, where a
+  size regime drew the episode's box (traj["target_half_size"]), a copy with that box's extents
+  and bounds. Mass and inertia stay compiled: a replay sets poses, it does not simulate."""
+  import copy
+
+  m = env.scene.mj_model
+  if "target_half_size" not in traj:
+    return m
+  half = np.asarray(traj["target_half_size"][0, episode], np.float64)
+  m = copy.deepcopy(m)
+  g = env.scene.ids.target_geom
+  m.geom_size[g] = half
+  m.geom_rbound[g] = np.linalg.norm(half)
+  m.geom_aabb[g, 3:] = half
+  return m
+
+
 def render_frames(env: CaptureEnv, traj: dict, episode: int = 0, every: int = 4,
                   camera: str = "track", height: int = 360, width: int = 480) -> list[np.ndarray]:
   """Frames of one recorded episode (see run_episodes(record=True)), every `every` steps.
@@ -39,7 +57,7 @@ def render_frames(env: CaptureEnv, traj: dict, episode: int = 0, every: int = 4,
   of gripper and target from the side."""
   import mujoco
 
-  m = env.scene.mj_model
+  m = episode_model(env, traj, episode)
   d = mujoco.MjData(m)
   r = renderer(m, height, width)
   frames = []

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from conftest import NOISE_FREE, Jitted, assert_bounce_tracks_c_mujoco, scripted_rollout
 
-from mjx_capture.config import EnvConfig, RandomizationConfig
+from mjx_capture.config import EnvConfig, RandomizationConfig, RewardConfig
 from mjx_capture.task import geometry
 from mjx_capture.task.env import CaptureEnv
 from mjx_capture.task.scene import load_scene
@@ -210,3 +210,32 @@ def test_failure_reach_bound_holds_for_every_box_the_ranges_draw(sized_env):
   assert start["target_thickness_m"].min() >= THICKNESS[0] and start["target_thickness_m"].max() <= THICKNESS[1]
   assert "target_side_m" not in failures.start_states(CaptureEnv(EnvConfig(randomization=NOISE_FREE)),
                                                       jax.random.PRNGKey(2), 4)
+
+
+def _still(env):
+  return lambda obs: jnp.zeros(obs.shape[:1] + (env.action_size,))
+
+
+def test_a_recorded_episode_replays_in_a_model_of_its_own_box():
+  """evaluation.run_episodes(record=True) keeps each episode's drawn box, and render's replay
+  model has it: geom size and bounds as C MuJoCo compiles them at that size; the scene's own
+  model is left as it was, and without a size regime the replay uses it unchanged."""
+  from mjx_capture import render
+  from mjx_capture.training import evaluation
+
+  env = CaptureEnv(_sized(episode_length=3, reward=RewardConfig(success_steps=1)))
+  _, traj = jax.jit(lambda k: evaluation.run_episodes(env, _still(env), k, 3, record=True))(jax.random.PRNGKey(4))
+  halves = np.asarray(traj["target_half_size"])
+  assert halves.shape == (3, 3, 3) and np.all(halves == halves[:1])  # one box per episode, kept over its steps
+  assert len({tuple(h) for h in halves[0]}) == 3
+  g, nominal = env.scene.ids.target_geom, env.scene.mj_model.geom_size[env.scene.ids.target_geom].copy()
+  for e in range(3):
+    m = render.episode_model(env, traj, e)
+    ref = _c_model_for(env, 10.0, halves[0, e])
+    for field in ("geom_size", "geom_rbound", "geom_aabb"):
+      np.testing.assert_allclose(getattr(m, field)[g], getattr(ref, field)[g], rtol=1e-6, err_msg=field)
+  np.testing.assert_array_equal(env.scene.mj_model.geom_size[g], nominal)
+  short = dict(episode_length=3, reward=RewardConfig(success_steps=1))
+  plain = CaptureEnv(EnvConfig(tactile=True, randomization=NOISE_FREE, **short))
+  _, traj = jax.jit(lambda k: evaluation.run_episodes(plain, _still(plain), k, 2, record=True))(jax.random.PRNGKey(4))
+  assert "target_half_size" not in traj and render.episode_model(plain, traj, 1) is plain.scene.mj_model

@@ -41,6 +41,8 @@ def run_episodes(env: CaptureEnv, act: Callable, key: jax.Array, num_episodes: i
       ps = s.pipeline_state
       out = {"mocap_pos": ps.mocap_pos[:, ids.mocap], "mocap_quat": ps.mocap_quat[:, ids.mocap],
              "qpos": ps.qpos, **{k: s.metrics[k] for k in RECORDED_KEYS}}
+      if "target_half_size" in s.info:  # a size regime: the renderer draws the episode's box
+        out["target_half_size"] = s.info["target_half_size"]
     return s, out
 
   state, traj = jax.lax.scan(f, state, None, env.cfg.episode_length)
