@@ -18,7 +18,7 @@ from mjx_capture.config import preset
 from mjx_capture.task.env import CaptureEnv
 from mjx_capture.training import checkpoint
 from mjx_capture.training import loop as runner
-from mjx_capture.training.trainer import Trainer
+from mjx_capture.training.trainer import COMPILE_THREAD, Trainer
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TINY_FLAGS = ["--preset=cpu", "--num_envs=4", "--iters_per_chunk=25", "--total_steps=300",
@@ -41,10 +41,36 @@ def run_cli(script, *args, timeout=600, env=None):
 
 
 @pytest.fixture(scope="module")
-def full_run(tmp_path_factory):
+def full_run_and_trainer(tmp_path_factory):
+  """The tiny run, and the Trainer the loop built for it (to count what it traced)."""
   d = str(tmp_path_factory.mktemp("full"))
-  [summary] = runner.train(tiny_config(), d, progress=False)
-  return d, summary
+  built = []
+
+  class Recorded(Trainer):
+    def __init__(self, *args, **kw):
+      super().__init__(*args, **kw)
+      built.append(self)
+
+  with pytest.MonkeyPatch.context() as mp:
+    mp.setattr(runner, "Trainer", Recorded)
+    [summary] = runner.train(tiny_config(), d, progress=False)
+  [trainer] = built
+  return d, summary, trainer
+
+
+@pytest.fixture(scope="module")
+def full_run(full_run_and_trainer):
+  return full_run_and_trainer[:2]
+
+
+@pytest.mark.slow
+def test_the_evaluation_compiled_ahead_is_the_one_the_run_uses(full_run_and_trainer):
+  """The loop compiles the evaluation program in the background at the start; the periodic
+  evaluations and the final one then run it: traced once, in that thread, nothing left pending."""
+  d, _, trainer = full_run_and_trainer
+  with open(os.path.join(d, "eval.csv")) as f:
+    assert len(list(csv.DictReader(f))) == 2  # at 200 steps and the final one
+  assert trainer.eval_traced_in == [COMPILE_THREAD] and not trainer._eval_ready
 
 
 def _params(policy_dir):

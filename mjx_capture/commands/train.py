@@ -38,6 +38,9 @@ def define_flags() -> None:
   flags.DEFINE_list("hidden", None, "Hidden sizes of actor and critics together, e.g. 256,256 "
                     "(--actor_hidden / --critic_hidden set one).")
   flags.DEFINE_bool("progress", True, "Show the progress line.")
+  flags.DEFINE_bool("compile_ahead", True, "Compile the evaluation programs in a background thread while training "
+                    "starts, so the first evaluation does not wait for its compile (the same programs and "
+                    "numbers); --compile_ahead=false compiles each when it is first called.")
   flags.DEFINE_bool("distributed", False, "Call jax.distributed.initialize() first: one process per host of a "
                     "multi-host run (coordinator from the cluster's environment, e.g. SLURM).")
 
@@ -98,7 +101,7 @@ def main() -> int:
   logdir = FLAGS.logdir or default_logdir()
   cfg = build_config(logdir)
   try:
-    loop.train(cfg, logdir, resume=FLAGS.resume, progress=FLAGS.progress)
+    loop.train(cfg, logdir, resume=FLAGS.resume, progress=FLAGS.progress, compile_ahead=FLAGS.compile_ahead)
   except (loop.RunError, CheckpointError, MemoryError, FolderInUse) as e:
     raise Refused(str(e)) from None
   return 0

@@ -82,21 +82,25 @@ def _rows(metrics: dict, seeds: int) -> list[dict]:
 
 
 def train(cfg: RunConfig, logdir: str, resume: bool = False, progress: bool = True,
-          max_chunks: Optional[int] = None, provenance: Optional[dict] = None) -> list[dict]:
+          max_chunks: Optional[int] = None, provenance: Optional[dict] = None,
+          compile_ahead: bool = True) -> list[dict]:
   """Runs (or resumes) training into `logdir`; returns the final evaluation summary of each
   seed. `max_chunks` stops early after that many chunks in this call (used to test resumption);
-  `provenance` is added to every exported policy's policy.json (e.g. command, device)."""
+  `provenance` is added to every exported policy's policy.json (e.g. command, device).
+  `compile_ahead` compiles the evaluation programs in the background while training starts
+  (Trainer.compile_evaluations: the same programs, ready sooner); a run that `max_chunks` will
+  stop early skips it, as it may never evaluate."""
   try:
     os.makedirs(logdir, exist_ok=True)
     with RunLock(logdir, jax.process_index()):
-      return _train(cfg, logdir, resume, progress, max_chunks, provenance)
+      return _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead)
   except OSError as e:  # a log or sidecar on a full or read-only disk, a missing file, a bad path
     steps = checkpoint.complete_steps(os.path.join(logdir, "checkpoints"))
     kept = f"; the last complete checkpoint ({steps[-1]}) is intact: continue with --resume" if steps else ""
     raise RunError(f"{type(e).__name__}: {e}{kept}") from None
 
 
-def _train(cfg, logdir, resume, progress, max_chunks, provenance):
+def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead):
   tc, seeds = cfg.train, cfg.train.seeds
   ckpt_dir = os.path.join(logdir, "checkpoints")
   config_path = os.path.join(logdir, "config.json")
@@ -145,6 +149,8 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance):
   start_steps = steps_of(ts)
   if resume and start_steps >= tc.total_steps:
     raise RunError(f"{logdir} finished at {start_steps:,} env steps: raise --total_steps to train it further")
+  if compile_ahead and max_chunks is None:
+    trainer.compile_evaluations(ts, [tc.eval_episodes, tc.heldout_episodes])
   if not resume:  # a folder whose earlier run never reached a checkpoint: its logs start anew
     for name in ("train.csv", "eval.csv", "final.json"):
       if os.path.exists(os.path.join(logdir, name)):

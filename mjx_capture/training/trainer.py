@@ -10,7 +10,9 @@ with `cfg.train.devices > 1` the one-seed program is sharded over a device mesh 
 
 from __future__ import annotations
 
-from typing import Any, Optional
+import threading
+from concurrent.futures import Future
+from typing import Any, Optional, Sequence
 
 import flax.struct
 import jax
@@ -24,6 +26,8 @@ from mjx_capture.task import observation
 from mjx_capture.task.env import EPISODE_METRICS, AutoReset
 from mjx_capture.training import evaluation, memory
 from mjx_capture.training import mesh as mesh_lib
+
+COMPILE_THREAD = "compile-evaluations"  # the background thread of Trainer.compile_evaluations
 
 
 @flax.struct.dataclass
@@ -133,6 +137,8 @@ class Trainer:
     self._evaluate = jax.jit(over_seeds(self.evaluate_one, in_axes=(0, 0, None, None, 0)), static_argnums=3)
     gains = jnp.asarray([0.0 if cfg.train.is_blind(i) else 1.0 for i in range(self.seeds)], jnp.float32)
     self.touch_gains = gains if self.seeds > 1 else gains[0]
+    self.eval_traced_in: list[str] = []  # the thread that traced each evaluation program (tests read it)
+    self._eval_ready: dict[int, Future] = {}  # episode count -> its background compile (compile_evaluations)
 
   def touch_gain(self, seed: int) -> float:
     """1.0, or 0.0 where seed `seed` is of the blind arm."""
@@ -140,7 +146,35 @@ class Trainer:
 
   def evaluate(self, policy_params, obs_stats, key, num_episodes: int):
     """Every seed's deterministic policy on `num_episodes` fresh episodes (its touch as it trained)."""
+    pending = self._eval_ready.pop(num_episodes, None)
+    if pending is not None:
+      pending.exception()  # waits; a failed compile is left for the call below to meet and report
     return self._evaluate(policy_params, obs_stats, key, num_episodes, self.touch_gains)
+
+  def compile_evaluations(self, ts: TrainerState, episode_counts: Sequence[int]) -> None:
+    """Compiles the evaluation program for each episode count in a background thread, so that
+    it is ready when the run first evaluates instead of being compiled then (the first chunk runs
+    meanwhile; XLA compiles on the host, mostly on one core). jit's own cache receives the
+    executables: `evaluate` runs the very same programs, so the numbers do not change. The shapes
+    are taken here, before `ts` is donated to a chunk."""
+    def spec(x):  # committed arrays (a device mesh) keep their sharding, as jit's cache key does
+      return jax.ShapeDtypeStruct(x.shape, x.dtype, weak_type=x.aval.weak_type,
+                                  sharding=x.sharding if x.committed else None)
+    args = jax.tree.map(spec, (self.policy_params(ts), ts.obs_stats, jax.random.PRNGKey(0)))
+    gains = jax.tree.map(spec, self.touch_gains)
+    counts = [n for n in dict.fromkeys(episode_counts) if n > 0 and n not in self._eval_ready]
+    futures = {n: Future() for n in counts}
+
+    def work():
+      for n in counts:
+        try:
+          self._evaluate.lower(*args, n, gains).compile()
+          futures[n].set_result(None)
+        except BaseException as e:  # noqa: BLE001 - handed to the caller through the future
+          futures[n].set_exception(e)
+
+    self._eval_ready.update(futures)
+    threading.Thread(target=work, name=COMPILE_THREAD).start()
 
   @property
   def effective_utd(self) -> float:
@@ -237,6 +271,7 @@ class Trainer:
   # ------------------------------------------------------------------ evaluation
   def evaluate_one(self, policy_params, obs_stats, key, num_episodes: int, touch_gain=1.0):
     """Deterministic policy on `num_episodes` fresh randomised episodes, one full episode each."""
+    self.eval_traced_in.append(threading.current_thread().name)
     act = lambda obs: self.agent.act(policy_params, self.normalize(obs_stats, self.seen(touch_gain, obs)))
     split = self.mesh is not None and num_episodes % self.mesh.size == 0  # episodes over devices
     return evaluation.run_episodes(self.env, act, key, num_episodes,
