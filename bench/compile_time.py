@@ -1,13 +1,17 @@
 """Start-up time of train.py: process start to its first training chunk, cold and warm cache.
 
   python bench/compile_time.py --preset gpu [--out bench/results.csv]
+  python bench/compile_time.py --preset cpu --until eval --caches off --extra=--eval_every=3200 \
+      [--extra=...,--compile_ahead=false --tag ahead_off]   # time to the first evaluation
 
 Runs `train.py --preset=P` three times, one after another, each as its own process: with the
 persistent compilation cache off, then cold (an empty cache folder), then warm (the folder the
 cold run filled). Each is timed from the moment the process is launched until its first row of
 train.csv is written (the first chunk of `iters_per_chunk` iterations has run, compile included:
-what a user waits for before the first progress update), then stopped. The run folders and the
-cache folder are temporary.
+what a user waits for before the first progress update), then stopped. With `--until eval` the
+clock runs to the first row of eval.csv instead (the first evaluation's compile included, unless
+train.py compiled it ahead, meanwhile: --compile_ahead). The run folders and the cache folder are
+temporary.
 """
 
 from __future__ import annotations
@@ -30,15 +34,20 @@ flags.DEFINE_bool("tactile", True, "Tactile observation.")
 flags.DEFINE_list("extra", [], "More train.py flags, e.g. --extra=--num_envs=64,--batch_size=256.")
 flags.DEFINE_float("timeout_s", 400, "Give up on a start after this long.")
 flags.DEFINE_string("out", "", "Also append rows to this results.csv ('' = print only).")
+flags.DEFINE_enum("until", "chunk", ["chunk", "eval"], "Stop the clock at the first train.csv row (chunk) or "
+                  "the first eval.csv row (eval).")
+flags.DEFINE_list("caches", ["off", "cold", "warm"], "Which starts to time, in this order (warm needs cold before it).")
+flags.DEFINE_string("tag", "", "Appended to the benchmark's name (compile_PRESET/TAG), e.g. ahead_off.")
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def first_chunk_s(cache: str, logdir: str) -> float:
-  """Seconds from launch to the first train.csv row of a train.py process (stopped after)."""
+def first_row_s(cache: str, logdir: str) -> float:
+  """Seconds from launch to the first row of train.csv (or eval.csv: --until) of a train.py
+  process (stopped after)."""
   cmd = [sys.executable, os.path.join(ROOT, "train.py"), f"--preset={FLAGS.preset}",
          f"--tactile={str(FLAGS.tactile).lower()}", f"--logdir={logdir}", f"--compile_cache={cache}",
          "--progress=false", *FLAGS.extra]
-  csv_path = os.path.join(logdir, "train.csv")
+  csv_path = os.path.join(logdir, "train.csv" if FLAGS.until == "chunk" else "eval.csv")
   t0 = time.perf_counter()
   err_path = os.path.join(os.path.dirname(logdir), os.path.basename(logdir) + ".stderr")
   err = open(err_path, "w")  # a file, not a pipe: a chatty child never blocks on a full pipe
@@ -51,10 +60,10 @@ def first_chunk_s(cache: str, logdir: str) -> float:
             return time.perf_counter() - t0
       if proc.poll() is not None:
         err.close()
-        raise SystemExit(f"train.py ended (rc {proc.returncode}) before its first chunk: "
+        raise SystemExit(f"train.py ended (rc {proc.returncode}) before its first {FLAGS.until}: "
                          f"{open(err_path).read().strip()[-500:]}")
       if time.perf_counter() - t0 > FLAGS.timeout_s:
-        raise SystemExit(f"no first chunk within {FLAGS.timeout_s:.0f} s")
+        raise SystemExit(f"no first {FLAGS.until} within {FLAGS.timeout_s:.0f} s")
       time.sleep(0.05)
   finally:
     if proc.poll() is None:
@@ -68,10 +77,15 @@ def main(_):
   cache = os.path.join(work, "cache")
   rows = []
   try:
-    for name, folder in (("off", ""), ("cold", cache), ("warm", cache)):
-      s = first_chunk_s(folder, os.path.join(work, f"run_{name}"))
-      print(f"preset {FLAGS.preset}  cache {name:>4}: first chunk {s:6.1f} s after launch", flush=True)
-      rows.append((f"compile_{FLAGS.preset}", "", f"first_chunk_s_{name}", s))
+    folders = {"off": "", "cold": cache, "warm": cache}
+    bad = [c for c in FLAGS.caches if c not in folders]
+    if bad:
+      raise SystemExit(f"compile_time.py: --caches takes off, cold, warm; got {', '.join(bad)}")
+    bench = f"compile_{FLAGS.preset}" + (f"/{FLAGS.tag}" if FLAGS.tag else "")
+    for name in FLAGS.caches:
+      s = first_row_s(folders[name], os.path.join(work, f"run_{name}"))
+      print(f"preset {FLAGS.preset}  cache {name:>4}: first {FLAGS.until} {s:6.1f} s after launch", flush=True)
+      rows.append((bench, "", f"first_{FLAGS.until}_s_{name}", s))
   finally:
     shutil.rmtree(work, ignore_errors=True)
   # JAX starts in this process only now: it must not hold the device while the children run.
