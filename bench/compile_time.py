@@ -81,6 +81,8 @@ def main(_):
     bad = [c for c in FLAGS.caches if c not in folders]
     if bad:
       raise SystemExit(f"compile_time.py: --caches takes off, cold, warm; got {', '.join(bad)}")
+    if "warm" in FLAGS.caches and "cold" not in FLAGS.caches[:FLAGS.caches.index("warm")]:
+      raise SystemExit("compile_time.py: --caches warm needs cold before it (the cold start fills the cache)")
     bench = f"compile_{FLAGS.preset}" + (f"/{FLAGS.tag}" if FLAGS.tag else "")
     for name in FLAGS.caches:
       s = first_row_s(folders[name], os.path.join(work, f"run_{name}"))

@@ -38,15 +38,15 @@ def episode_model(env: CaptureEnv, traj: dict, episode: int = 0):
   and bounds. Mass and inertia stay compiled: a replay sets poses, it does not simulate."""
   import copy
 
+  from mjx_capture.task import geometry
+
   m = env.scene.mj_model
   if "target_half_size" not in traj:
     return m
   half = np.asarray(traj["target_half_size"][0, episode], np.float64)
   m = copy.deepcopy(m)
   g = env.scene.ids.target_geom
-  m.geom_size[g] = half
-  m.geom_rbound[g] = np.linalg.norm(half)
-  m.geom_aabb[g, 3:] = half
+  m.geom_size[g], m.geom_rbound[g], m.geom_aabb[g, 3:] = geometry.box_geom_bounds(half, np)
   return m
 
 

@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import jax
@@ -42,14 +43,20 @@ def run_cli(script, *args, timeout=600, env=None):
 
 @pytest.fixture(scope="module")
 def full_run_and_trainer(tmp_path_factory):
-  """The tiny run, and the Trainer the loop built for it (to count what it traced)."""
+  """The tiny run, and the Trainer the loop built for it (to count what it traced: its
+  `traced_in` lists the thread that traced each evaluation program)."""
   d = str(tmp_path_factory.mktemp("full"))
   built = []
 
   class Recorded(Trainer):
     def __init__(self, *args, **kw):
       super().__init__(*args, **kw)
+      self.traced_in = []
       built.append(self)
+
+    def evaluate_one(self, *args, **kw):  # runs only while jit traces it
+      self.traced_in.append(threading.current_thread().name)
+      return super().evaluate_one(*args, **kw)
 
   with pytest.MonkeyPatch.context() as mp:
     mp.setattr(runner, "Trainer", Recorded)
@@ -70,7 +77,7 @@ def test_the_evaluation_compiled_ahead_is_the_one_the_run_uses(full_run_and_trai
   d, _, trainer = full_run_and_trainer
   with open(os.path.join(d, "eval.csv")) as f:
     assert len(list(csv.DictReader(f))) == 2  # at 200 steps and the final one
-  assert trainer.eval_traced_in == [COMPILE_THREAD] and not trainer._eval_ready
+  assert trainer.traced_in == [COMPILE_THREAD] and not trainer._eval_ready
 
 
 def _params(policy_dir):

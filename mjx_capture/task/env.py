@@ -125,14 +125,15 @@ class CaptureEnv(Env):
     a, bb, c = 2 * half_size
     inertia = mass * jnp.stack([bb * bb + c * c, a * a + c * c, a * a + bb * bb]) / 12.0
     trans, rot = 1.0 / mass, jnp.mean(1.0 / inertia)
+    size, rbound, aabb = geometry.box_geom_bounds(half_size)
     return m.replace(
         body_mass=m.body_mass.at[b].set(mass),
         body_inertia=m.body_inertia.at[b].set(inertia),
         body_invweight0=m.body_invweight0.at[b].set(jnp.stack([trans, rot])),
         dof_invweight0=m.dof_invweight0.at[dof].set(jnp.concatenate([jnp.full(3, trans), jnp.full(3, rot)])),
-        geom_size=m.geom_size.at[g].set(half_size),
-        geom_rbound=m.geom_rbound.at[g].set(jnp.linalg.norm(half_size)),
-        geom_aabb=m.geom_aabb.at[g, 3:].set(half_size),
+        geom_size=m.geom_size.at[g].set(size),
+        geom_rbound=m.geom_rbound.at[g].set(rbound),
+        geom_aabb=m.geom_aabb.at[g, 3:].set(aabb),
     )
 
   def reward_geometry_for(self, half_size: Optional[jax.Array]) -> rewards.RewardGeometry:

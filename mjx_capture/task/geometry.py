@@ -91,6 +91,13 @@ def closest_point_on_box(point: jax.Array, center: jax.Array, rot: jax.Array,
   return center + rot @ jnp.clip(local, -half_size, half_size)
 
 
+def box_geom_bounds(half_size, xp=jnp):
+  """A box geom's (geom_size, geom_rbound, geom_aabb[3:]) as MuJoCo compiles them at these half
+  extents (the AABB's centre, geom_aabb[:3], stays 0): the one rule for the simulated model of a
+  drawn box (env.model_for_episode) and its replay model (render.episode_model). xp: jnp or np."""
+  return half_size, xp.linalg.norm(half_size), half_size
+
+
 def _unit_box_edges() -> tuple[np.ndarray, np.ndarray]:
   """The 12 edges of the box [-1, 1]^3 as segment end points, (12, 3) each: for each axis k,
   the 4 edges along it."""

@@ -137,7 +137,6 @@ class Trainer:
     self._evaluate = jax.jit(over_seeds(self.evaluate_one, in_axes=(0, 0, None, None, 0)), static_argnums=3)
     gains = jnp.asarray([0.0 if cfg.train.is_blind(i) else 1.0 for i in range(self.seeds)], jnp.float32)
     self.touch_gains = gains if self.seeds > 1 else gains[0]
-    self.eval_traced_in: list[str] = []  # the thread that traced each evaluation program (tests read it)
     self._eval_ready: dict[int, Future] = {}  # episode count -> its background compile (compile_evaluations)
 
   def touch_gain(self, seed: int) -> float:
@@ -174,6 +173,8 @@ class Trainer:
           futures[n].set_exception(e)
 
     self._eval_ready.update(futures)
+    # Not a daemon: one torn down inside XLA's compiler at interpreter exit can abort the process,
+    # so an interrupted run waits for the compile in flight (seconds) before it exits.
     threading.Thread(target=work, name=COMPILE_THREAD).start()
 
   @property
@@ -271,7 +272,6 @@ class Trainer:
   # ------------------------------------------------------------------ evaluation
   def evaluate_one(self, policy_params, obs_stats, key, num_episodes: int, touch_gain=1.0):
     """Deterministic policy on `num_episodes` fresh randomised episodes, one full episode each."""
-    self.eval_traced_in.append(threading.current_thread().name)
     act = lambda obs: self.agent.act(policy_params, self.normalize(obs_stats, self.seen(touch_gain, obs)))
     split = self.mesh is not None and num_episodes % self.mesh.size == 0  # episodes over devices
     return evaluation.run_episodes(self.env, act, key, num_episodes,
