@@ -74,6 +74,11 @@ def test_lever_fields_are_validated_and_default_to_the_paper():
     SACConfig(lr_final_fraction=1.5)
   with pytest.raises(ConfigError, match="lr_decay_updates"):
     SACConfig(lr_decay_updates=-1)
+  assert cfg.warmup == "random" and cfg.warmup_noise == 0.0
+  with pytest.raises(ConfigError, match="warmup must be one of random, scripted"):
+    SACConfig(warmup="expert")
+  with pytest.raises(ConfigError, match="warmup_noise"):
+    SACConfig(warmup_noise=-0.1)
 
 
 def _c51_reference(probs, returns, support):
@@ -219,3 +224,41 @@ def _all_eqns(jaxpr):
         inner = getattr(sub, "jaxpr", None)
         if inner is not None:
           yield from _all_eqns(getattr(inner, "jaxpr", inner))
+
+
+def test_scripted_warmup_acts_as_the_privileged_controller_then_hands_over():
+  """warmup="scripted": the first learning_starts transitions carry exactly the scripted
+  controller's actions on the true states (task/scripted.py, recomputed here), with noise added
+  and clipped when warmup_noise > 0; from then on the agent acts (its actions differ)."""
+  from mjx_capture.task import scripted
+  from mjx_capture.task.env import CaptureEnv
+  from mjx_capture.training.trainer import Trainer
+
+  def trainer(noise):
+    cfg = preset("cpu", env={"tactile": True},
+                 agent={"learning_starts": 12, "batch_size": 8, "buffer_size": 64, "actor_hidden": (16,),
+                        "critic_hidden": (16,), "warmup": "scripted", "warmup_noise": noise},
+                 train={"num_envs": 4, "iters_per_chunk": 1, "total_steps": 400})
+    return Trainer(cfg, CaptureEnv(cfg.env))
+
+  tr = trainer(0.0)
+  step = jax.jit(tr.iteration)
+  expert = jax.jit(jax.vmap(lambda s: scripted.action(tr.env, s)))
+  ts = tr.init(jax.random.PRNGKey(3))
+  for i in range(4):  # 12 warm-up transitions = 3 iterations of 4 envs, then the agent's
+    want = np.asarray(expert(ts.env_state))
+    ts, _ = step(ts, None)
+    got = np.asarray(ts.buffer.data.action[4 * i:4 * i + 4])
+    if i < 3:
+      np.testing.assert_allclose(got, want, atol=1e-6)
+    else:
+      assert np.abs(got - want).max() > 0.1
+  assert np.abs(np.asarray(ts.buffer.data.action[:12])).max() > 0.05  # the controller is moving
+
+  noisy = trainer(0.5)
+  ts = noisy.init(jax.random.PRNGKey(3))
+  want = np.asarray(expert(ts.env_state))
+  got = np.asarray(jax.jit(noisy.iteration)(ts, None)[0].buffer.data.action[:4])
+  inside = np.abs(got) < 1.0 - 1e-6  # not clipped: there the action is the controller's plus noise
+  assert np.all(np.abs(got) <= 1.0) and inside.sum() >= 5 and 0.1 < np.std((got - want)[inside]) < 1.0
+

@@ -12,6 +12,8 @@ from typing import ClassVar
 
 from mjx_capture.validation import check
 
+WARMUPS = ("random", "scripted")
+
 
 @dataclasses.dataclass(frozen=True)
 class AgentConfig:
@@ -28,8 +30,17 @@ class AgentConfig:
   gradient step means one update per 4 transitions (0.25); the reference code, with 4 envs
   sharing that schedule, did one per 16 (0.0625)."""
   learning_starts: int = 10_000
-  """Transitions collected with uniform random actions before learning starts (SB3: 100 for
-  one env; a batched collector fills far faster, so we warm the buffer more)."""
+  """Transitions collected before learning starts, acted as `warmup` says (SB3: 100 for one env;
+  a batched collector fills far faster, so we warm the buffer more)."""
+  warmup: str = dataclasses.field(default="random", metadata={"choices": WARMUPS})
+  """Who acts for those first learning_starts transitions: "random" = uniform actions (SB3, the
+  paper); "scripted" = the privileged scripted controller (task/scripted.py, which reads the true
+  simulator state), plus `warmup_noise`, so the buffer starts with demonstrations of the whole
+  capture. Only the data changes: the agent still observes its own observation, and after the
+  warm-up it acts alone."""
+  warmup_noise: float = 0.0
+  """Standard deviation of Gaussian noise added to each scripted warm-up action (then clipped to
+  [-1, 1]), so that the demonstrations also show actions around the controller's."""
   gamma: float = 0.99
   """Discount factor (paper: 0.99); n-step returns discount by it too."""
   n_step: int = 1
@@ -52,6 +63,8 @@ class AgentConfig:
           f"buffer_size ({self.buffer_size}) must be >= batch_size ({self.batch_size})")
     check(self.utd > 0, f"utd must be > 0, got {self.utd}")
     check(self.learning_starts >= 0, "learning_starts must be >= 0")
+    check(self.warmup in WARMUPS, f"warmup must be one of {', '.join(WARMUPS)}, got {self.warmup!r}")
+    check(self.warmup_noise >= 0, f"warmup_noise must be >= 0, got {self.warmup_noise}")
     check(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
     check(isinstance(self.n_step, int) and self.n_step >= 1, f"n_step must be an integer >= 1, got {self.n_step!r}")
     check(self.replay_groups >= 1, f"replay_groups must be >= 1, got {self.replay_groups}")

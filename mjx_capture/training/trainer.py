@@ -22,7 +22,7 @@ from jax.sharding import Mesh
 from mjx_capture import agents
 from mjx_capture.agents import normalization, replay
 from mjx_capture.config import RunConfig
-from mjx_capture.task import observation
+from mjx_capture.task import observation, scripted
 from mjx_capture.task.env import EPISODE_METRICS, AutoReset
 from mjx_capture.training import evaluation, memory
 from mjx_capture.training import mesh as mesh_lib
@@ -220,15 +220,23 @@ class Trainer:
   def normalize(self, stats, obs):
     return normalization.normalize(stats, obs) if self.cfg.agent.obs_norm else obs
 
+  def warmup_action(self, env_state, key: jax.Array, shape) -> jax.Array:
+    """The actions of the warm-up (AgentConfig.warmup): uniform, or the privileged scripted
+    controller's on the true states, with warmup_noise."""
+    ac = self.cfg.agent
+    if ac.warmup == "random":
+      return jax.random.uniform(key, shape, minval=-1.0, maxval=1.0)
+    expert = jax.vmap(lambda s: scripted.action(self.env, s))(env_state)
+    return jnp.clip(expert + ac.warmup_noise * jax.random.normal(key, shape), -1.0, 1.0)
+
   # ------------------------------------------------------------------ one chunk
   def iteration(self, ts: TrainerState, _):
     ac, n = self.cfg.agent, self.cfg.train.num_envs
     key, k_act, k_rand, k_upd = jax.random.split(ts.key, 4)
     obs = self.seen(ts.touch_gain, ts.env_state.obs)
     learned = self.agent.explore(self.behaviour_params(ts.agent), self.normalize(ts.obs_stats, obs), k_act)
-    random = jax.random.uniform(k_rand, learned.shape, minval=-1.0, maxval=1.0)
     warm = ts.env_steps < ac.learning_starts
-    action = jnp.where(warm, random, learned)
+    action = jnp.where(warm, self.warmup_action(ts.env_state, k_rand, learned.shape), learned)
 
     env_state = self._step_envs(ts.env_state, self.shard_batch(action))
     info = env_state.info
