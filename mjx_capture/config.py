@@ -478,10 +478,14 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # The actor's EMA for evaluation and export (session 11): higher in each of 4 paired seeds
     # (0.823 / 0.837 / 0.786 / 0.825 against 0.813 / 0.819 / 0.764 / 0.763; mean +0.028, paired
     # 95% CI -0.009 to +0.065), at no cost in time: exploration still uses the current actor.
+    # Demonstrations in the warm-up (session 13): the privileged scripted controller, with noise
+    # 0.5, acts for the first 32k transitions (two episodes per env), which lifts 1000-episode
+    # success at 400k steps from 0.206 (the same warm-up with random actions) to 0.93-0.95
+    # (bench/RESULTS.md, "Demonstrations"); the curve peaks by 400k steps, so the run stops there.
     "cpu": {"agent": {"name": "sac", "batch_size": 256, "buffer_size": 200_000, "obs_norm": True,
-                    "critic_layer_norm": True, "utd": 1 / 16, "learning_starts": 5_000, "n_step": 3,
-                    "actor_ema": 0.999},
-            "train": {"num_envs": 32, "total_steps": 600_000, "iters_per_chunk": 100,
+                    "critic_layer_norm": True, "utd": 1 / 16, "learning_starts": 32_000, "n_step": 3,
+                    "actor_ema": 0.999, "warmup": "scripted", "warmup_noise": 0.5},
+            "train": {"num_envs": 32, "total_steps": 400_000, "iters_per_chunk": 100,
                       "eval_every": 200_000, "eval_episodes": 256, "checkpoint_every": 200_000}},
 }
 
