@@ -255,10 +255,10 @@ def test_scripted_warmup_acts_as_the_privileged_controller_then_hands_over():
       assert np.abs(got - want).max() > 0.1
   assert np.abs(np.asarray(ts.buffer.data.action[:12])).max() > 0.05  # the controller is moving
 
-  noisy = trainer(0.5)
-  ts = noisy.init(jax.random.PRNGKey(3))
+  noisy = trainer(0.5)  # its warm-up actions on the first trainer's start states
+  ts = tr.init(jax.random.PRNGKey(3))
   want = np.asarray(expert(ts.env_state))
-  got = np.asarray(jax.jit(noisy.iteration)(ts, None)[0].buffer.data.action[:4])
+  got = np.asarray(jax.jit(noisy.warmup_action, static_argnums=2)(ts.env_state, jax.random.PRNGKey(1), want.shape))
   inside = np.abs(got) < 1.0 - 1e-6  # not clipped: there the action is the controller's plus noise
   assert np.all(np.abs(got) <= 1.0) and inside.sum() >= 5 and 0.1 < np.std((got - want)[inside]) < 1.0
 

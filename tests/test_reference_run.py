@@ -18,9 +18,11 @@ REFERENCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "re
 
 def _config(agent=None, **train):
   return preset("cpu", env={"tactile": True},
-                # n_step 1: the reference predates the cpu preset's 3-step returns, and pins the
-                # one-step path (tests/test_levers.py checks the n-step targets themselves).
+                # n_step 1 and random warm-up: the reference predates the cpu preset's 3-step
+                # returns and demonstrations, and pins those paths (tests/test_levers.py checks the
+                # n-step targets and the scripted warm-up themselves).
                 agent={"learning_starts": 100, "batch_size": 32, "buffer_size": 1000, "n_step": 1,
+                       "warmup": "random",
                        "actor_hidden": (32, 32), "critic_hidden": (32, 32), **(agent or {})},
                 train={"num_envs": 4, "iters_per_chunk": 25, "total_steps": 300, **train})
 
