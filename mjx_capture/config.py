@@ -481,7 +481,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # Demonstrations in the warm-up (session 13): the privileged scripted controller, with noise
     # 0.5, acts for the first 32k transitions (two episodes per env), which lifts 1000-episode
     # success at 400k steps from 0.206 (the same warm-up with random actions) to 0.93-0.95
-    # (bench/RESULTS.md, "Demonstrations"); the curve peaks by 400k steps, so the run stops there.
+    # (bench/RESULTS.md, "Session 13: demonstrations"); the curve peaks by 400k steps, so the run stops there.
     "cpu": {"agent": {"name": "sac", "batch_size": 256, "buffer_size": 200_000, "obs_norm": True,
                     "critic_layer_norm": True, "utd": 1 / 16, "learning_starts": 32_000, "n_step": 3,
                     "actor_ema": 0.999, "warmup": "scripted", "warmup_noise": 0.5},
