@@ -5,7 +5,12 @@ seed; the periodic deterministic evaluations (dots) and training success (thin l
   python docs/plot_seeds.py results/gpu/tactile results/gpu/no_tactile --out docs/gpu_curves.png
 
 A run with a blind arm (TrainConfig.blind_touch_seeds) is drawn as two runs, its tactile seeds
-and its blind ones; `--labels` names each folder's runs in the legend.
+and its blind ones; `--labels` names each folder's runs in the legend. Single-seed `train.py` runs
+of one setting are pooled into one band by joining their folders with commas (their k-th
+evaluations are drawn together, at the seeds' mean step and wall-clock):
+
+  python docs/plot_seeds.py results/a_seed0,results/a_seed1 results/b_seed0,results/b_seed1 \
+    --labels old new --out docs/cpu_presets.png
 """
 
 from __future__ import annotations
@@ -70,9 +75,31 @@ def load_runs(folder: str) -> list[dict]:
     def col(name, by_seed=by_seed, n=n):  # '' (no evaluation in that chunk) -> NaN
       return np.array([[float(r[name] or "nan") for r in b[:n]] for b in by_seed])
 
+    ev = col("eval_success")
+    at = ~np.isnan(ev[0])  # a seeds run evaluates every seed in the same chunks
     runs.append({"cfg": cfg, "seeds": len(arm), "blind": is_blind, "steps": col("env_steps")[0],
-                 "wall": col("wall_s")[0], "train": col("success"), "eval": col("eval_success")})
+                 "wall": col("wall_s")[0], "train": col("success"), "eval": ev[:, at],
+                 "eval_steps": col("env_steps")[0][at], "eval_wall": col("wall_s")[0][at]})
   return runs
+
+
+def pool_runs(folders: list[str]) -> dict:
+  """One run from single-seed runs of one setting: training curves cut to the shortest run, the
+  k-th evaluation of every seed pooled (at their mean step and wall-clock), evaluations past the
+  shortest run's last dropped."""
+  parts = [r for f in folders for r in load_runs(f)]
+  if any(r["seeds"] != 1 or r["blind"] for r in parts):
+    raise SystemExit("comma-joined folders must be single-seed runs without a blind arm")
+  tactile = {r["cfg"]["run"]["env"]["tactile"] for r in parts}
+  if len(tactile) != 1:
+    raise SystemExit("comma-joined folders mix tactile and non-tactile runs")
+  n = min(r["train"].shape[1] for r in parts)
+  k = min(r["eval"].shape[1] for r in parts)
+  stack = lambda key, m: np.stack([r[key][..., :m] for r in parts])  # noqa: E731
+  return {"cfg": parts[0]["cfg"], "seeds": len(parts), "blind": False,
+          "steps": stack("steps", n).mean(0), "wall": stack("wall", n).mean(0),
+          "train": stack("train", n)[:, 0], "eval": stack("eval", k)[:, 0],
+          "eval_steps": stack("eval_steps", k).mean(0), "eval_wall": stack("eval_wall", k).mean(0)}
 
 
 def label(run: dict) -> str:
@@ -92,17 +119,17 @@ def main():
   if a.labels and len(a.labels) != len(a.runs):
     p.error(f"--labels needs one label per folder ({len(a.runs)}), got {len(a.labels)}")
   fig, axes = plt.subplots(1, 2, figsize=(11, 3.9), sharey=True)
-  runs = [(run, a.labels[i] if a.labels else "") for i, folder in enumerate(a.runs) for run in load_runs(folder)]
+  runs = [(run, a.labels[i] if a.labels else "") for i, folder in enumerate(a.runs)
+          for run in ([pool_runs(folder.split(","))] if "," in folder else load_runs(folder))]
   for i, (run, prefix) in enumerate(runs):
     c = f"C{i}"
-    ev = ~np.isnan(run["eval"][0])
-    for ax, x in ((axes[0], run["steps"] / 1e6), (axes[1], run["wall"] / 60)):
+    for ax, x, xe in ((axes[0], run["steps"] / 1e6, run["eval_steps"] / 1e6), (axes[1], run["wall"] / 60, run["eval_wall"] / 60)):
       tr = ~np.isnan(run["train"]).any(0)  # chunks in which every seed finished episodes
       if tr.any():
         ax.plot(x[tr], run["train"][:, tr].mean(0), color=c, lw=0.8, alpha=0.5)
-      e = run["eval"][:, ev]
-      ax.fill_between(x[ev], e.min(0), e.max(0), color=c, alpha=0.2)
-      ax.plot(x[ev], e.mean(0), color=c, marker="o", ms=3, label=(f"{prefix}: " if prefix else "") + label(run))
+      e = run["eval"]
+      ax.fill_between(xe, e.min(0), e.max(0), color=c, alpha=0.2)
+      ax.plot(xe, e.mean(0), color=c, marker="o", ms=3, label=(f"{prefix}: " if prefix else "") + label(run))
   for ax, xl in ((axes[0], "env steps per seed (millions)"), (axes[1], "wall-clock (minutes, compile included)")):
     ax.axhline(a.threshold, color="k", ls=":", lw=0.8)
     ax.set_xlabel(xl)

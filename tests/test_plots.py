@@ -1,0 +1,59 @@
+"""docs/plot_seeds.py's pooling of single-seed runs: the band over seeds is built from each
+seed's own evaluations, matched by their order, and mixing arms is refused."""
+
+import csv
+import json
+import os
+
+import numpy as np
+import pytest
+
+from docs import plot_seeds
+from mjx_capture.config import EnvConfig, RunConfig
+
+
+def _run(folder, steps, evals, wall_per_step, tactile=True):
+  """A single-seed run folder as train.py writes it: config.json, train.csv, eval.csv."""
+  os.makedirs(folder)
+  with open(os.path.join(folder, "config.json"), "w") as f:
+    json.dump(RunConfig(env=EnvConfig(tactile=tactile)).to_dict(), f)
+  with open(os.path.join(folder, "train.csv"), "w", newline="") as f:
+    w = csv.writer(f)
+    w.writerow(["env_steps", "wall_s", "success"])
+    for i, s in enumerate(steps):
+      w.writerow([s, s * wall_per_step, 0.1 * i])
+  with open(os.path.join(folder, "eval.csv"), "w", newline="") as f:
+    w = csv.writer(f)
+    w.writerow(["env_steps", "wall_s", "success_rate"])
+    for s, v in evals:
+      w.writerow([s, s * wall_per_step, v])
+
+
+def test_pooled_seeds_band_their_kth_evaluations_and_stop_at_the_shortest(tmp_path):
+  a, b = str(tmp_path / "a"), str(tmp_path / "b")
+  # seed a stops at 400; seed b runs on to 600 and evaluates at 403 (a chunk later than a's 400)
+  _run(a, [100, 200, 300, 400], [(200, 0.5), (400, 0.9)], 1.0)
+  _run(b, [100, 200, 300, 403, 600], [(200, 0.7), (403, 0.8), (600, 0.6)], 2.0)
+  run = plot_seeds.pool_runs([a, b])
+  assert run["seeds"] == 2 and not run["blind"]
+  np.testing.assert_allclose(run["eval"], [[0.5, 0.9], [0.7, 0.8]])  # b's 600 dropped
+  np.testing.assert_allclose(run["eval_steps"], [200, 401.5])
+  np.testing.assert_allclose(run["eval_wall"], [(200 + 400) / 2, (400 + 806) / 2])
+  assert run["train"].shape == (2, 4)  # training curves cut to the shorter run
+  np.testing.assert_allclose(run["train"][:, 3], [0.3, 0.3])
+
+
+def test_pooling_refuses_mixed_arms(tmp_path):
+  a, b = str(tmp_path / "a"), str(tmp_path / "b")
+  _run(a, [100, 200], [(200, 0.5)], 1.0, tactile=True)
+  _run(b, [100, 200], [(200, 0.5)], 1.0, tactile=False)
+  with pytest.raises(SystemExit, match="mix tactile and non-tactile"):
+    plot_seeds.pool_runs([a, b])
+
+
+def test_a_seeds_run_keeps_its_evaluation_chunks(tmp_path):
+  a = str(tmp_path / "a")
+  _run(a, [100, 200, 300], [(300, 0.75)], 1.0)
+  (run,) = plot_seeds.load_runs(a)
+  np.testing.assert_allclose(run["eval"], [[0.75]])
+  np.testing.assert_allclose(run["eval_steps"], [300])
