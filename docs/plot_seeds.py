@@ -123,7 +123,9 @@ def main():
           for run in ([pool_runs(folder.split(","))] if "," in folder else load_runs(folder))]
   for i, (run, prefix) in enumerate(runs):
     c = f"C{i}"
-    for ax, x, xe in ((axes[0], run["steps"] / 1e6, run["eval_steps"] / 1e6), (axes[1], run["wall"] / 60, run["eval_wall"] / 60)):
+    panels = ((axes[0], run["steps"] / 1e6, run["eval_steps"] / 1e6),
+              (axes[1], run["wall"] / 60, run["eval_wall"] / 60))
+    for ax, x, xe in panels:
       tr = ~np.isnan(run["train"]).any(0)  # chunks in which every seed finished episodes
       if tr.any():
         ax.plot(x[tr], run["train"][:, tr].mean(0), color=c, lw=0.8, alpha=0.5)
