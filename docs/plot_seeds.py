@@ -87,7 +87,7 @@ def pool_runs(folders: list[str]) -> dict:
   """One run from single-seed runs of one setting: training curves cut to the shortest run, the
   k-th evaluation of every seed pooled (at their mean step and wall-clock), evaluations past the
   shortest run's last dropped."""
-  parts = [r for f in folders for r in load_runs(f)]
+  parts = [r for f in folders if f for r in load_runs(f)]
   if any(r["seeds"] != 1 or r["blind"] for r in parts):
     raise SystemExit("comma-joined folders must be single-seed runs without a blind arm")
   tactile = {r["cfg"]["run"]["env"]["tactile"] for r in parts}
@@ -96,6 +96,14 @@ def pool_runs(folders: list[str]) -> dict:
   n = min(r["train"].shape[1] for r in parts)
   k = min(r["eval"].shape[1] for r in parts)
   stack = lambda key, m: np.stack([r[key][..., :m] for r in parts])  # noqa: E731
+  # Pairing by index is only right where the runs step alike: the same chunk of env steps, and
+  # evaluations at most a chunk apart (a last evaluation may close a shorter run mid-interval).
+  trains = [RunConfig.from_saved(r["cfg"]).train for r in parts]
+  chunk = max(t.num_envs * t.iters_per_chunk for t in trains)
+  for key, m in (("steps", n), ("eval_steps", k)):
+    if m and np.ptp(stack(key, m), axis=0).max() > chunk:
+      raise SystemExit(f"comma-joined folders do not step alike ({key} differ by more than a chunk of "
+                       f"{chunk} env steps): pool only runs of one setting")
   return {"cfg": parts[0]["cfg"], "seeds": len(parts), "blind": False,
           "steps": stack("steps", n).mean(0), "wall": stack("wall", n).mean(0),
           "train": stack("train", n)[:, 0], "eval": stack("eval", k)[:, 0],

@@ -79,6 +79,11 @@ def test_lever_fields_are_validated_and_default_to_the_paper():
     SACConfig(warmup="expert")
   with pytest.raises(ConfigError, match="warmup_noise"):
     SACConfig(warmup_noise=-0.1)
+  with pytest.raises(ConfigError, match="warmup_noise must be a finite number"):
+    SACConfig(warmup="scripted", warmup_noise=float("inf"))
+  with pytest.raises(ConfigError, match="warmup=scripted needs learning_starts > 0"):
+    SACConfig(warmup="scripted", learning_starts=0)
+  assert SACConfig(warmup="random", warmup_noise=0.5).warmup_noise == 0.5  # read only when scripted
 
 
 def _c51_reference(probs, returns, support):
@@ -261,4 +266,6 @@ def test_scripted_warmup_acts_as_the_privileged_controller_then_hands_over():
   got = np.asarray(jax.jit(noisy.warmup_action, static_argnums=2)(ts.env_state, jax.random.PRNGKey(1), want.shape))
   inside = np.abs(got) < 1.0 - 1e-6  # not clipped: there the action is the controller's plus noise
   assert np.all(np.abs(got) <= 1.0) and inside.sum() >= 5 and 0.1 < np.std((got - want)[inside]) < 1.0
+  draw = np.asarray(jax.random.normal(jax.random.PRNGKey(1), want.shape))  # the noise at its scale, 0.5
+  np.testing.assert_allclose(got, np.clip(want + 0.5 * draw, -1.0, 1.0), atol=1e-6)
 

@@ -51,9 +51,45 @@ def test_pooling_refuses_mixed_arms(tmp_path):
     plot_seeds.pool_runs([a, b])
 
 
-def test_a_seeds_run_keeps_its_evaluation_chunks(tmp_path):
+def test_a_one_seed_run_keeps_its_evaluation_chunks(tmp_path):
   a = str(tmp_path / "a")
   _run(a, [100, 200, 300], [(300, 0.75)], 1.0)
   (run,) = plot_seeds.load_runs(a)
   np.testing.assert_allclose(run["eval"], [[0.75]])
   np.testing.assert_allclose(run["eval_steps"], [300])
+
+
+def test_pooling_refuses_runs_that_do_not_step_alike(tmp_path):
+  a, b = str(tmp_path / "a"), str(tmp_path / "b")
+  chunk = RunConfig().train.num_envs * RunConfig().train.iters_per_chunk
+  _run(a, [chunk, 2 * chunk], [(2 * chunk, 0.5)], 1.0)
+  _run(b, [2 * chunk, 4 * chunk], [(4 * chunk, 0.5)], 1.0)  # twice the envs: chunks twice as long
+  with pytest.raises(SystemExit, match="do not step alike"):
+    plot_seeds.pool_runs([a, b, ""])  # an empty part (a trailing comma) is skipped
+
+
+def test_a_two_seed_program_draws_its_seeds_evaluated_chunks(tmp_path):
+  folder = tmp_path / "seeds"
+  folder.mkdir()
+  run = RunConfig(env=EnvConfig(tactile=True)).to_dict()
+  run["train"]["seeds"] = 2
+  with open(folder / "config.json", "w") as f:
+    json.dump(run, f)
+  with open(folder / "train.csv", "w", newline="") as f:
+    w = csv.writer(f)
+    w.writerow(["seed", "env_steps", "wall_s", "success"])
+    for s in (100, 200, 300):
+      for seed in (0, 1):
+        w.writerow([seed, s, s / 10, ""])  # no finished episodes yet: NaN training success
+  with open(folder / "eval.csv", "w", newline="") as f:
+    w = csv.writer(f)
+    w.writerow(["seed", "env_steps", "wall_s", "success_rate"])
+    for s, v in ((200, (0.25, 0.5)), (300, (0.75, 1.0))):
+      for seed in (0, 1):
+        w.writerow([seed, s, s / 10, v[seed]])
+  (run,) = plot_seeds.load_runs(str(folder))
+  assert run["seeds"] == 2
+  np.testing.assert_allclose(run["eval"], [[0.25, 0.75], [0.5, 1.0]])
+  np.testing.assert_allclose(run["eval_steps"], [200, 300])
+  np.testing.assert_allclose(run["eval_wall"], [20, 30])
+  assert np.isnan(run["train"]).all()

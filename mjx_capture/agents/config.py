@@ -8,6 +8,7 @@ The trainer reads only the fields below; everything else belongs to the agent.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import ClassVar
 
 from mjx_capture.validation import check
@@ -31,7 +32,8 @@ class AgentConfig:
   sharing that schedule, did one per 16 (0.0625)."""
   learning_starts: int = 10_000
   """Transitions collected before learning starts, acted as `warmup` says (SB3: 100 for one env;
-  a batched collector fills far faster, so we warm the buffer more)."""
+  a batched collector fills far faster, so we warm the buffer more). Counted in whole iterations
+  of num_envs transitions: the warm-up lasts ceil(learning_starts / num_envs) iterations."""
   warmup: str = dataclasses.field(default="random", metadata={"choices": WARMUPS})
   """Who acts for those first learning_starts transitions: "random" = uniform actions (SB3, the
   paper); "scripted" = the privileged scripted controller (task/scripted.py, which reads the true
@@ -40,7 +42,9 @@ class AgentConfig:
   warm-up it acts alone."""
   warmup_noise: float = 0.0
   """Standard deviation of Gaussian noise added to each scripted warm-up action (then clipped to
-  [-1, 1]), so that the demonstrations also show actions around the controller's."""
+  [-1, 1]), so that the demonstrations also show actions around the controller's. Read only when
+  warmup="scripted" (uniform actions need no noise), so a preset's value may stay when
+  `--warmup=random` overrides it."""
   gamma: float = 0.99
   """Discount factor (paper: 0.99); n-step returns discount by it too."""
   n_step: int = 1
@@ -64,7 +68,10 @@ class AgentConfig:
     check(self.utd > 0, f"utd must be > 0, got {self.utd}")
     check(self.learning_starts >= 0, "learning_starts must be >= 0")
     check(self.warmup in WARMUPS, f"warmup must be one of {', '.join(WARMUPS)}, got {self.warmup!r}")
-    check(self.warmup_noise >= 0, f"warmup_noise must be >= 0, got {self.warmup_noise}")
+    check(math.isfinite(self.warmup_noise) and self.warmup_noise >= 0,
+          f"warmup_noise must be a finite number >= 0, got {self.warmup_noise}")
+    check(self.warmup != "scripted" or self.learning_starts > 0,
+          "warmup=scripted needs learning_starts > 0: the demonstrations are the first learning_starts transitions")
     check(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
     check(isinstance(self.n_step, int) and self.n_step >= 1, f"n_step must be an integer >= 1, got {self.n_step!r}")
     check(self.replay_groups >= 1, f"replay_groups must be >= 1, got {self.replay_groups}")

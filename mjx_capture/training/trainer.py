@@ -236,8 +236,8 @@ class Trainer:
     obs = self.seen(ts.touch_gain, ts.env_state.obs)
     learned = self.agent.explore(self.behaviour_params(ts.agent), self.normalize(ts.obs_stats, obs), k_act)
     warm = ts.env_steps < ac.learning_starts
-    # A cond, not a select: the scripted controller runs only during the warm-up, not on every
-    # later iteration (over vmapped seeds it becomes a select again; the values are the same).
+    # cond: the scripted controller is skipped once the warm-up is over. Over vmapped seeds the
+    # predicate is batched, the cond becomes a select and both branches run (same values).
     action = jax.lax.cond(warm, lambda: self.warmup_action(ts.env_state, k_rand, learned.shape), lambda: learned)
 
     env_state = self._step_envs(ts.env_state, self.shard_batch(action))
