@@ -481,11 +481,16 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # Demonstrations in the warm-up (session 13): the privileged scripted controller, with noise
     # 0.5, acts for the first 32k transitions (two episodes per env), which lifts 1000-episode
     # success at 400k steps from 0.206 (the same warm-up with random actions) to 0.93-0.95
-    # (bench/RESULTS.md, "Session 13: demonstrations"); the curve peaks by 400k steps, so the run stops there.
-    "cpu": {"agent": {"name": "sac", "batch_size": 256, "buffer_size": 200_000, "obs_norm": True,
+    # (bench/RESULTS.md, "Session 13: demonstrations").
+    # A replay that holds the whole run (session 14): with 200k the ring overwrites the
+    # demonstrations at 232k steps and success slips after 400k (0.90-0.91 at 600k); with the
+    # buffer as long as the run it keeps rising, 0.94 at 400k to 0.98-0.99 at 500-600k steps on
+    # seed 0 (bench/RESULTS.md, "Session 14"). 500k steps keep README's first command inside ten
+    # minutes on 2 cores.
+    "cpu": {"agent": {"name": "sac", "batch_size": 256, "buffer_size": 500_000, "obs_norm": True,
                     "critic_layer_norm": True, "utd": 1 / 16, "learning_starts": 32_000, "n_step": 3,
                     "actor_ema": 0.999, "warmup": "scripted", "warmup_noise": 0.5},
-            "train": {"num_envs": 32, "total_steps": 400_000, "iters_per_chunk": 100,
+            "train": {"num_envs": 32, "total_steps": 500_000, "iters_per_chunk": 100,
                       "eval_every": 200_000, "eval_episodes": 256, "checkpoint_every": 200_000}},
 }
 
