@@ -1,7 +1,7 @@
 """Train a soft-capture agent.
 
   python train.py --tactile=true --num_envs=512
-  python train.py --preset=cpu --logdir=runs/cpu          # ~6 min on a 2-core CPU
+  python train.py --preset=cpu --logdir=runs/cpu          # ~7 min on a 2-core CPU
   python train.py --resume --logdir=runs/cpu              # continue a stopped run
   python train.py --preset=gpu --tactile=true --seeds=3   # one GPU, 3 seeds in one program
   python train.py --devices=4                             # data-parallel over 4 of the visible devices
