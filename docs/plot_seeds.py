@@ -75,11 +75,11 @@ def load_runs(folder: str) -> list[dict]:
     def col(name, by_seed=by_seed, n=n):  # '' (no evaluation in that chunk) -> NaN
       return np.array([[float(r[name] or "nan") for r in b[:n]] for b in by_seed])
 
-    ev = col("eval_success")
+    steps, wall, ev = col("env_steps")[0], col("wall_s")[0], col("eval_success")
     at = ~np.isnan(ev[0])  # a seeds run evaluates every seed in the same chunks
-    runs.append({"cfg": cfg, "seeds": len(arm), "blind": is_blind, "steps": col("env_steps")[0],
-                 "wall": col("wall_s")[0], "train": col("success"), "eval": ev[:, at],
-                 "eval_steps": col("env_steps")[0][at], "eval_wall": col("wall_s")[0][at]})
+    runs.append({"cfg": cfg, "train_cfg": train_cfg, "seeds": len(arm), "blind": is_blind,
+                 "steps": steps, "wall": wall, "train": col("success"), "eval": ev[:, at],
+                 "eval_steps": steps[at], "eval_wall": wall[at]})
   return runs
 
 
@@ -96,18 +96,18 @@ def pool_runs(folders: list[str]) -> dict:
   n = min(r["train"].shape[1] for r in parts)
   k = min(r["eval"].shape[1] for r in parts)
   stack = lambda key, m: np.stack([r[key][..., :m] for r in parts])  # noqa: E731
+  steps, eval_steps = stack("steps", n), stack("eval_steps", k)
   # Pairing by index is only right where the runs step alike: the same chunk of env steps, and
   # evaluations at most a chunk apart (a last evaluation may close a shorter run mid-interval).
-  trains = [RunConfig.from_saved(r["cfg"]).train for r in parts]
-  chunk = max(t.num_envs * t.iters_per_chunk for t in trains)
-  for key, m in (("steps", n), ("eval_steps", k)):
-    if m and np.ptp(stack(key, m), axis=0).max() > chunk:
+  chunk = max(r["train_cfg"].num_envs * r["train_cfg"].iters_per_chunk for r in parts)
+  for key, x in (("steps", steps), ("eval_steps", eval_steps)):
+    if x.size and np.ptp(x, axis=0).max() > chunk:
       raise SystemExit(f"comma-joined folders do not step alike ({key} differ by more than a chunk of "
                        f"{chunk} env steps): pool only runs of one setting")
-  return {"cfg": parts[0]["cfg"], "seeds": len(parts), "blind": False,
-          "steps": stack("steps", n).mean(0), "wall": stack("wall", n).mean(0),
+  return {"cfg": parts[0]["cfg"], "train_cfg": parts[0]["train_cfg"], "seeds": len(parts), "blind": False,
+          "steps": steps.mean(0), "wall": stack("wall", n).mean(0),
           "train": stack("train", n)[:, 0], "eval": stack("eval", k)[:, 0],
-          "eval_steps": stack("eval_steps", k).mean(0), "eval_wall": stack("eval_wall", k).mean(0)}
+          "eval_steps": eval_steps.mean(0), "eval_wall": stack("eval_wall", k).mean(0)}
 
 
 def label(run: dict) -> str:
