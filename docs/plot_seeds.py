@@ -55,6 +55,8 @@ def _rows(folder: str) -> list[dict]:
 def load_runs(folder: str) -> list[dict]:
   """Per-chunk arrays of shape (seeds, chunks) of a seeds run, plus its config: one run, or two
   (tactile seeds, then blind ones) where the run has a blind arm."""
+  if not os.path.isfile(os.path.join(folder, "config.json")):
+    raise SystemExit(f"{folder} is not a run folder (no config.json)")
   with open(os.path.join(folder, "config.json")) as f:
     cfg = json.load(f)
   if "run" not in cfg:  # a run folder's config.json is the RunConfig itself

@@ -93,3 +93,8 @@ def test_a_two_seed_program_draws_its_seeds_evaluated_chunks(tmp_path):
   np.testing.assert_allclose(run["eval_steps"], [200, 300])
   np.testing.assert_allclose(run["eval_wall"], [20, 30])
   assert np.isnan(run["train"]).all()
+
+
+def test_a_folder_that_is_not_a_run_is_refused_in_one_line(tmp_path):
+  with pytest.raises(SystemExit, match="is not a run folder"):
+    plot_seeds.load_runs(str(tmp_path / "nope"))
