@@ -397,6 +397,9 @@ class RunConfig:
     check(n % g == 0, f"num_envs ({n}) must be a multiple of replay_groups ({g})")
     check(self.agent.buffer_size // g >= n // g,
            f"buffer_size ({self.agent.buffer_size}) must hold at least one iteration ({n} transitions)")
+    ring = self.agent.buffer_size - self.agent.replay_pinned
+    check(self.agent.replay_pinned == 0 or ring // g >= n // g,
+          f"buffer_size - replay_pinned ({ring}) must hold at least one iteration ({n} transitions)")
     check(self.train.blind_touch_seeds == 0 or self.env.tactile,
           "blind_touch_seeds needs a tactile env (--tactile=true): a blind arm hides the touch input")
     k = self.agent.n_step
@@ -404,6 +407,8 @@ class RunConfig:
           f"n_step ({k}) needs learning_starts >= n_step x num_envs ({k * n}): a window must be filled")
     check(k == 1 or self.agent.buffer_size // g > k * (n // g),
           f"buffer_size ({self.agent.buffer_size}) must hold more than n_step ({k}) iterations")
+    check(k == 1 or self.agent.replay_pinned == 0 or ring // g > k * (n // g),
+          f"buffer_size - replay_pinned ({ring}) must hold more than n_step ({k}) iterations")
 
   def to_dict(self) -> dict:
     """JSON-able; the agent section carries its agent's `name` first."""

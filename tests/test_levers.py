@@ -170,6 +170,88 @@ def test_nstep_sample_matches_a_numpy_reference_across_episode_ends_and_wraparou
   assert len(seen) >= 5  # the draw spans the buffer
 
 
+def _nstep_stream(envs, iters, seed=0):
+  """Random rewards, episode ends (some terminal) and masks of `envs` streams of `iters` steps."""
+  rng = np.random.default_rng(seed)
+  reward = rng.normal(size=(iters, envs)).astype(np.float32)
+  last = (rng.random((iters, envs)) < 0.25).astype(np.float32)
+  terminal = last * (rng.random((iters, envs)) < 0.5)
+  mask = (rng.random((iters, envs)) > 0.1).astype(np.float32)
+  return reward, last, terminal, mask
+
+
+@pytest.mark.parametrize("groups", [1, 2])
+def test_nstep_sample_with_pinned_rows_reads_only_whole_windows_of_kept_data(groups):
+  """With pinned rows (AgentConfig.replay_pinned) every sampled window lies wholly in the pinned
+  rows (the first transitions written) or wholly in the data the ring still holds, never across
+  the seam; returns match NumPy's walk of the stream, both parts are drawn in proportion to their
+  starts, and before the group is full the draw is the unpinned draw."""
+  from mjx_capture.agents import replay
+
+  envs, iters, steps, gamma = 4, 23, 3, 0.9
+  per_group = envs // groups
+  cap_g = 7 * per_group + 1
+  pinned = 2 * per_group + 1  # not a whole iteration: the seam cuts one
+  span = (steps - 1) * per_group
+  reward, last, terminal, mask = _nstep_stream(envs, iters)
+
+  def fill(upto, pins):
+    buf = replay.zeros(groups * cap_g, 2, 1, episode_ends=True)
+    for t in range(upto):
+      obs = np.stack([np.full(envs, t), np.arange(envs)], 1).astype(np.float32)
+      batch = replay.Transition(obs, np.zeros((envs, 1), np.float32), reward[t], obs + 0.5, 1.0 - terminal[t],
+                                mask[t], last[t])
+      buf = replay.add(buf, batch, groups, pins)
+    return buf
+
+  draw = lambda buf, pins, b: replay.sample_nstep(buf, jax.random.PRNGKey(1), b, groups, steps, per_group, gamma, pins)
+  early = fill(5, pinned)  # 5 * per_group rows < cap_g: not full yet
+  for a, b in zip(jax.tree.leaves(draw(early, pinned, 64)), jax.tree.leaves(draw(fill(5, 0), 0, 64))):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+  n_draw = 512 * groups
+  got = draw(fill(iters, pinned), pinned, n_draw)
+  count, ring = iters * per_group, cap_g - pinned  # rows written per group; the ring's rows
+  in_pin, in_ring = pinned - span, ring - span
+  from_pins = 0
+  for i in range(n_draw):
+    t, e = (int(round(v)) for v in np.asarray(got.obs[i]))
+    assert e // per_group == i // (n_draw // groups), "a window from another group"
+    at = t * per_group + e % per_group  # the row's place in its group's stream
+    if at + span < pinned:
+      from_pins += 1
+    else:
+      assert at >= max(pinned, count - ring), "sampled a transition the ring overwrote (or across the seam)"
+      assert at + span <= count - 1, "a window ran past the newest transition"
+    ret, k, m = 0.0, 0, 1.0
+    while True:
+      ret += gamma ** k * reward[t + k, e]
+      m = min(m, mask[t + k, e])
+      if last[t + k, e] or k == steps - 1:
+        break
+      k += 1
+    np.testing.assert_allclose(float(got.reward[i]), ret, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(got.next_obs[i]), [t + k + 0.5, e + 0.5])
+    np.testing.assert_allclose(float(got.discount[i]), gamma ** k * (1.0 - terminal[t + k, e]), rtol=1e-6)
+    assert float(got.mask[i]) == m
+  p = in_pin / (in_pin + in_ring)
+  sd = np.sqrt(n_draw * p * (1 - p))
+  assert abs(from_pins - n_draw * p) < 4 * sd, (from_pins, n_draw * p)  # uniform over the valid starts
+
+
+def test_replay_pinned_is_validated_against_the_buffer_and_the_run():
+  assert preset("paper").agent.replay_pinned == 0
+  with pytest.raises(ConfigError, match="replay_pinned must be an integer in"):
+    preset("cpu", agent={"replay_pinned": 500_000})
+  with pytest.raises(ConfigError, match="multiple of replay_groups"):
+    preset("cpu", agent={"replay_pinned": 3, "replay_groups": 2})
+  with pytest.raises(ConfigError, match="buffer_size - replay_pinned .* one iteration"):
+    preset("cpu", agent={"buffer_size": 40_000, "replay_pinned": 39_990})
+  with pytest.raises(ConfigError, match="buffer_size - replay_pinned .* n_step"):
+    preset("cpu", agent={"buffer_size": 40_000, "replay_pinned": 39_936})  # a ring of 64 < 3 x 32
+  assert preset("cpu", agent={"buffer_size": 200_000, "replay_pinned": 32_000}).agent.replay_pinned == 32_000
+
+
 def test_nstep_one_equals_plain_sampling_and_the_config_guards_the_window():
   from mjx_capture.agents import replay
 

@@ -47,19 +47,22 @@ OBS, ACT = 3, 2
 
 class NumpyRing:
   """The documented layout written out row by row: `groups` contiguous rings, each with its own
-  write position (all equal, since every add gives each group the same number of rows)."""
+  write position (all equal, since every add gives each group the same number of rows), the
+  first `pinned` rows of each group written once and then never again."""
 
-  def __init__(self, cap, groups):
-    self.cap, self.groups, self.per = cap, groups, cap // groups
+  def __init__(self, cap, groups, pinned=0):
+    self.cap, self.groups, self.per, self.pinned = cap, groups, cap // groups, pinned
     self.rows = np.zeros((cap, 2 * OBS + ACT + 3), np.float32)
     self.ptr = self.size = 0
 
   def add(self, rows):
     n = len(rows) // self.groups
-    for g in range(self.groups):
-      for i in range(n):
-        self.rows[g * self.per + (self.ptr + i) % self.per] = rows[g * n + i]
-    self.ptr = (self.ptr + n) % self.per
+    for i in range(n):
+      for g in range(self.groups):
+        self.rows[g * self.per + self.ptr] = rows[g * n + i]
+      self.ptr += 1
+      if self.ptr == self.per:  # the end of the group: on from the first row not pinned
+        self.ptr = self.pinned
     self.size = min(self.size + n, self.per)
 
   def filled(self, g):
@@ -105,10 +108,37 @@ def test_replay_add_matches_a_numpy_ring_through_wrap_around(groups):
   assert written > 2 * cap  # wrapped more than once
 
 
+@pytest.mark.parametrize("groups", [1, 2])
+@pytest.mark.parametrize("pinned", [1, 5])
+def test_replay_add_keeps_the_pinned_rows_and_rings_the_rest_as_numpy_does(groups, pinned):
+  cap = 24
+  per = cap // groups
+  state = replay.zeros(cap, OBS, ACT)
+  ref = NumpyRing(cap, groups, pinned)
+  add = jax.jit(replay.add, static_argnums=(2, 3))
+  written = 0
+  for n in [2, 1, per - pinned - 1, 3, per - pinned, 2, per - pinned - 2, 1, 3, per - pinned]:
+    rows = _new_rows(written, n * groups)
+    written += n * groups
+    state = add(state, _transition(rows), groups, pinned)
+    ref.add(rows)
+    np.testing.assert_array_equal(_rows_of(state.data), ref.rows)
+    assert int(state.ptr) == ref.ptr and int(state.size) == ref.size
+  assert written > 3 * cap
+  first = _new_rows(0, 2 * groups)  # the first add: 2 rows per group, the first `pinned` stay
+  for g in range(groups):
+    kept = [first[g * 2 + i] for i in range(min(pinned, 2))]
+    np.testing.assert_array_equal(_rows_of(state.data)[g * per:g * per + len(kept)], kept)
+
+
 def test_replay_add_refuses_more_rows_than_a_group_holds():
   state = replay.zeros(8, OBS, ACT)
   with pytest.raises(ValueError, match="capacity 4"):
     replay.add(state, _transition(_new_rows(0, 10)), groups=2)
+  with pytest.raises(ValueError, match="capacity 8 with 5 pinned rows"):
+    replay.add(state, _transition(_new_rows(0, 4)), groups=1, pinned=5)
+  with pytest.raises(ValueError, match="pinned rows"):
+    replay.add(state, _transition(_new_rows(0, 1)), groups=1, pinned=8)
 
 
 @pytest.mark.parametrize("groups", [1, 2, 4])

@@ -51,6 +51,12 @@ class AgentConfig:
   """Transitions summed into each replayed return: 1 = one-step TD (the paper); n > 1 replays
   sum_{k<n} gamma^k r_k and bootstraps gamma^n V from the n-th next observation, the window
   cut exactly at the end of an episode (agents/replay.py sample_nstep)."""
+  replay_pinned: int = 0
+  """The first replay_pinned transitions written stay in the buffer for the whole run: once it is
+  full, the ring wraps behind them and overwrites only the other buffer_size - replay_pinned
+  (0 = a plain ring, the paper). Set to the warm-up's length (learning_starts rounded up to
+  whole iterations of num_envs) it keeps the demonstrations of warmup="scripted" without a buffer
+  as long as the run. Split among replay_groups like the buffer, so a multiple of them."""
   obs_norm: bool = False
   """Normalise observations by running mean/std (not in the paper)."""
   replay_groups: int = 1
@@ -79,3 +85,7 @@ class AgentConfig:
           f"batch_size ({self.batch_size}) must be a multiple of replay_groups ({self.replay_groups})")
     check(self.buffer_size % self.replay_groups == 0,
           f"buffer_size ({self.buffer_size}) must be a multiple of replay_groups ({self.replay_groups})")
+    check(isinstance(self.replay_pinned, int) and 0 <= self.replay_pinned < self.buffer_size,
+          f"replay_pinned must be an integer in [0, buffer_size={self.buffer_size}), got {self.replay_pinned!r}")
+    check(self.replay_pinned % self.replay_groups == 0,
+          f"replay_pinned ({self.replay_pinned}) must be a multiple of replay_groups ({self.replay_groups})")

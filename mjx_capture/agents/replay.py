@@ -6,6 +6,12 @@ the transitions of the g-th equal slice of the envs; a sample draws batch / grou
 Contiguous blocks are what a leading-axis sharding over devices hands to each device, so in a
 sharded run (mjx_capture/training/mesh.py) every insert and gather stays on its device. `ptr` and
 `size` count per group; with one group this is a plain ring buffer.
+
+`pinned` rows at the start of every group (SACConfig.replay_pinned / groups) may be kept for
+good: the first `pinned` transitions written stay there, and once the group is full the write
+pointer wraps to row `pinned`, not 0, so the ring is the rest. Uniform sampling over the filled
+rows is unchanged; an n-step window is never read across the seam between the pinned rows and the
+ring once the ring has overwritten what followed them.
 """
 
 from __future__ import annotations
@@ -47,14 +53,23 @@ def capacity(state: ReplayState) -> int:
   return state.data.reward.shape[0]
 
 
-def add(state: ReplayState, batch: Transition, groups: int = 1) -> ReplayState:
-  """Inserts a batch (leading dim n, n / groups <= capacity / groups) at the write pointer of
-  every group, wrapping around; rows [g * n / groups, (g + 1) * n / groups) go to group g."""
+def add(state: ReplayState, batch: Transition, groups: int = 1, pinned: int = 0) -> ReplayState:
+  """Inserts a batch (leading dim n, n / groups <= capacity / groups - pinned) at the write
+  pointer of every group, wrapping around to row `pinned` of the group (0: a plain ring); rows
+  [g * n / groups, (g + 1) * n / groups) go to group g."""
   cap = capacity(state) // groups
   n = batch.reward.shape[0] // groups
-  if n > cap:
-    raise ValueError(f"cannot add {n} transitions per group to groups of capacity {cap}")
-  idx = (state.ptr + jnp.arange(n)) % cap
+  if not 0 <= pinned < cap:
+    raise ValueError(f"pinned rows ({pinned}) must be in [0, group capacity {cap})")
+  if n > cap - pinned:
+    raise ValueError(f"cannot add {n} transitions per group to groups of capacity {cap}"
+                     + (f" with {pinned} pinned rows" if pinned else ""))
+  if pinned == 0:
+    idx = (state.ptr + jnp.arange(n)) % cap
+    new_ptr = (state.ptr + n) % cap
+  else:  # past the end, rows go on from `pinned` (ptr + n < 2 cap - pinned: one wrap at most)
+    wrap = lambda p: jnp.where(p < cap, p, p - (cap - pinned))
+    idx, new_ptr = wrap(state.ptr + jnp.arange(n)), wrap(state.ptr + n)
 
   def put(buf, x):
     buf_g = buf.reshape(groups, cap, *buf.shape[1:])
@@ -62,7 +77,7 @@ def add(state: ReplayState, batch: Transition, groups: int = 1) -> ReplayState:
     return jax.vmap(lambda b, v: b.at[idx].set(v))(buf_g, x_g).reshape(buf.shape)
 
   data = jax.tree.map(put, state.data, batch)
-  return ReplayState(data, (state.ptr + n) % cap, jnp.minimum(state.size + n, cap))
+  return ReplayState(data, new_ptr, jnp.minimum(state.size + n, cap))
 
 
 def sample(state: ReplayState, key: jax.Array, batch_size: int, groups: int = 1) -> Transition:
@@ -82,7 +97,7 @@ def sample(state: ReplayState, key: jax.Array, batch_size: int, groups: int = 1)
 
 
 def sample_nstep(state: ReplayState, key: jax.Array, batch_size: int, groups: int, steps: int,
-                 rows_per_add: int, gamma: float) -> Transition:
+                 rows_per_add: int, gamma: float, pinned: int = 0) -> Transition:
   """Uniform sample of n-step transitions (`steps` = n), batch_size / groups from each group.
 
   The buffer must hold `last` and be filled by `add` with `rows_per_add` rows per group each
@@ -91,13 +106,27 @@ def sample_nstep(state: ReplayState, key: jax.Array, batch_size: int, groups: in
   transition whose episode ended (truncation or termination), so with m transitions used:
   reward = sum_{k<m} gamma^k r_k, next_obs = the m-th transition's next_obs (the true final
   observation at a truncation), and discount = gamma^(m-1) d_(m-1), so that the one-step target
-  r + gamma * discount * V(next_obs) is the n-step target. mask: 0 if any used transition's is."""
+  r + gamma * discount * V(next_obs) is the n-step target. mask: 0 if any used transition's is.
+  With `pinned` rows (as `add` was given), a full group's starts are the ring's (whose window
+  wraps from the last row to row `pinned`) and the pinned rows' whose window ends inside them."""
   cap, per = capacity(state) // groups, batch_size // groups
   span = (steps - 1) * rows_per_add
-  newest = state.ptr - 1 - span  # the newest start whose n - 1 successors are written
-  age = jax.random.randint(key, (groups, per), 0, jnp.maximum(state.size - span, 1))
-  idx = (newest - age)[..., None] + rows_per_add * jnp.arange(steps)  # (groups, per, steps)
-  idx = idx % cap
+  succ = rows_per_add * jnp.arange(steps)
+  if pinned == 0:
+    newest = state.ptr - 1 - span  # the newest start whose n - 1 successors are written
+    age = jax.random.randint(key, (groups, per), 0, jnp.maximum(state.size - span, 1))
+    idx = (newest - age)[..., None] + succ  # (groups, per, steps)
+    idx = idx % cap
+  else:
+    ring = cap - pinned
+    full = state.size >= cap
+    in_ring, in_pin = ring - span, max(pinned - span, 0)  # starts of a full group in each part
+    u = jax.random.randint(key, (groups, per), 0, jnp.where(full, in_ring + in_pin, jnp.maximum(state.size - span, 1)))
+    u = u[..., None]
+    filling = state.ptr - 1 - span - u + succ  # before the first wrap: contiguous, as without pins
+    ring_idx = pinned + (state.ptr - 1 - pinned - span - u + succ) % ring  # u = age - span
+    pin_idx = u - in_ring + succ
+    idx = jnp.where(full, jnp.where(u < in_ring, ring_idx, pin_idx), filling)
 
   def take(buf, at):  # rows `at` (groups, per[, steps]) of every group
     buf_g = buf.reshape(groups, cap, *buf.shape[1:])

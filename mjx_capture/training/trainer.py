@@ -85,18 +85,19 @@ def seed_keys(seed: int, seeds: int) -> jax.Array:
 
 def update_loop(agent, agent_state, buffer: replay.ReplayState, key: jax.Array, n: int, batch_size: int,
                 groups: int = 1, normalize=lambda obs: obs, shard_batch=lambda x: x, unroll: int = 1,
-                n_step: int = 1, rows_per_add: int = 0, gamma: float = 0.99):
+                n_step: int = 1, rows_per_add: int = 0, gamma: float = 0.99, pinned: int = 0):
   """`n` gradient steps on minibatches drawn uniformly from `buffer`: (agent state, mean metrics).
 
   All n minibatches are drawn and normalised at once (one gather, as brax does), with the key of
   update i being split(key, n)[i], as if each were drawn inside the loop; the loop is a lax.scan
   unrolled by `unroll` (TrainConfig.update_unroll). With n_step > 1 the minibatches are n-step
-  transitions (replay.sample_nstep; `rows_per_add` = envs per replay group)."""
+  transitions (replay.sample_nstep; `rows_per_add` = envs per replay group, `pinned` = the
+  group's pinned rows)."""
   keys = jax.random.split(key, n)
   if n_step == 1:
     draw = lambda k: replay.sample(buffer, k, batch_size, groups)
   else:
-    draw = lambda k: replay.sample_nstep(buffer, k, batch_size, groups, n_step, rows_per_add, gamma)
+    draw = lambda k: replay.sample_nstep(buffer, k, batch_size, groups, n_step, rows_per_add, gamma, pinned)
   batches = jax.vmap(lambda k: shard_batch(draw(k)))(keys)
   batches = batches.replace(obs=normalize(batches.obs), next_obs=normalize(batches.next_obs))
 
@@ -247,14 +248,15 @@ class Trainer:
         discount=1.0 - info["terminated"],
         mask=1.0 - env_state.metrics.get("nan_reset", jnp.zeros(n)),
         last=env_state.done if ac.n_step > 1 else None)
-    buffer = replay.add(ts.buffer, trans, ac.replay_groups)
+    buffer = replay.add(ts.buffer, trans, ac.replay_groups, ac.replay_pinned // ac.replay_groups)
     stats = normalization.update(ts.obs_stats, obs) if ac.obs_norm else ts.obs_stats
     env_steps = ts.env_steps + n
 
     def do_updates(agent_state):
       s, m = update_loop(self.agent, agent_state, buffer, k_upd, self.updates_per_iter, ac.batch_size,
                          ac.replay_groups, lambda o: self.normalize(stats, o), self.shard_batch,
-                         self.cfg.train.update_unroll, ac.n_step, n // ac.replay_groups, ac.gamma)
+                         self.cfg.train.update_unroll, ac.n_step, n // ac.replay_groups, ac.gamma,
+                         ac.replay_pinned // ac.replay_groups)
       return s, m, jnp.ones(())
 
     def skip(agent_state):
