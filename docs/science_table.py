@@ -1,0 +1,123 @@
+"""Issue 16's cells as the pre-registered rule reads them (docs/science.md, "Outcome and decision
+rule"): per cell, each seed's last policy on the held-out episodes, the tactile and the blind arm,
+the difference of their means with its 95% Welch interval over seeds, and the verdict.
+
+  python docs/science_table.py results/science_cpu/bias2cm results/science_cpu/default
+
+A cell is a `bench/train_seeds.py --blind_touch_seeds=N` run folder (final.json, config.json);
+the last N seeds are the blind arm. Prints one markdown row per cell (then the gentleness of
+both arms' last policies), as docs/science.md's results table has them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from typing import NamedTuple
+
+import numpy as np
+from scipy import stats
+
+from mjx_capture.config import RunConfig
+
+MARGIN = 0.05  # the smallest difference the rule calls "helps" (docs/science.md)
+GENTLENESS = ("clean_success_rate", "no_contact_success_rate", "episodes_with_contact", "touch_impulse",
+              "peak_touch", "target_dv")
+
+
+class Cell(NamedTuple):
+  folder: str
+  tactile: list[float]  # each tactile seed's last policy: held-out success
+  blind: list[float]
+  episodes: int
+  steps: int  # env steps per seed
+  gentle: dict[str, tuple[list[float], list[float]]]  # metric -> (tactile seeds, blind seeds)
+
+
+class ScienceError(ValueError):
+  pass
+
+
+def read_cell(folder: str) -> Cell:
+  """The last policies' held-out outcomes of one cell, split into its two arms."""
+  paths = [os.path.join(folder, n) for n in ("final.json", "config.json")]
+  for p in paths:
+    if not os.path.exists(p):
+      raise ScienceError(f"{folder}: no {os.path.basename(p)} (not a finished bench/train_seeds.py run)")
+  with open(paths[0]) as f:
+    final = json.load(f)
+  with open(paths[1]) as f:
+    train = RunConfig.from_saved(json.load(f)).train
+  seeds = final["seeds"]
+  if len(seeds) != train.seeds:
+    raise ScienceError(f"{folder}: final.json has {len(seeds)} seeds, config.json {train.seeds}")
+  if train.blind_touch_seeds == 0 or train.blind_touch_seeds == train.seeds:
+    raise ScienceError(f"{folder}: not a two-arm cell (blind_touch_seeds={train.blind_touch_seeds} of {train.seeds})")
+  arm = [train.is_blind(i) for i in range(train.seeds)]
+  last = [s["last"] for s in seeds]
+  split = lambda key: ([float(r[key]) for r, b in zip(last, arm) if not b], [float(r[key]) for r, b in zip(last, arm) if b])
+  tactile, blind = split("success_rate")
+  return Cell(folder, tactile, blind, int(final["final_episodes"]), int(final["env_steps_per_seed"]),
+              {k: split(k) for k in GENTLENESS if k in last[0]})
+
+
+def welch(a, b) -> tuple[float, float, float]:
+  """mean(a) - mean(b) and its 95% Welch interval (unequal variances, Welch-Satterthwaite df)."""
+  a, b = np.asarray(a, float), np.asarray(b, float)
+  if len(a) < 2 or len(b) < 2:
+    raise ScienceError("the Welch interval needs at least 2 seeds per arm")
+  d = float(a.mean() - b.mean())
+  va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+  if va + vb == 0:
+    return d, d, d
+  ci = stats.ttest_ind(a, b, equal_var=False).confidence_interval(0.95)
+  return d, float(ci.low), float(ci.high)
+
+
+def verdict(d: float, lo: float, hi: float, margin: float = MARGIN) -> str:
+  """The rule: helps if the interval excludes 0 and d >= margin; does not if the interval's
+  upper end is below margin; otherwise undecided (more seeds)."""
+  if lo > 0 and d >= margin:
+    return "helps"
+  if hi < margin:
+    return "does not help"
+  return "undecided"
+
+
+def row(cell: Cell) -> str:
+  d, lo, hi = welch(cell.tactile, cell.blind)
+  f = lambda xs: ", ".join(f"{x:.3f}" for x in xs) + f" (mean {np.mean(xs):.3f})"
+  return (f"| {cell.folder} | {cell.steps / 1e6:.2f}M steps per seed, {cell.episodes} held-out | {f(cell.tactile)} | "
+          f"{f(cell.blind)} | {d:+.3f} ({lo:+.3f}, {hi:+.3f}) | **{verdict(d, lo, hi)}** |")
+
+
+def gentleness_row(cell: Cell) -> str:
+  parts = []
+  for k, (t, b) in cell.gentle.items():
+    parts.append(f"{k} {np.mean(t):.3g} vs {np.mean(b):.3g}")
+  return f"| {cell.folder} | " + "; ".join(parts) + " |"
+
+
+def main(argv=None) -> int:
+  p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+  p.add_argument("cells", nargs="+", help="run folders of bench/train_seeds.py with a blind arm")
+  args = p.parse_args(argv)
+  try:
+    cells = [read_cell(c) for c in args.cells]
+  except (ScienceError, OSError, json.JSONDecodeError, KeyError) as e:
+    raise SystemExit(f"science_table.py: {e}") from None
+  print("| cell | budget | tactile: last policies | blind: last policies | d (95% Welch CI) | verdict |")
+  print("|---|---|---|---|---|---|")
+  for c in cells:
+    print(row(c))
+  print()
+  print("| cell | gentleness of the last policies, mean over seeds: tactile vs blind |")
+  print("|---|---|")
+  for c in cells:
+    print(gentleness_row(c))
+  return 0
+
+
+if __name__ == "__main__":
+  raise SystemExit(main())

@@ -1,0 +1,80 @@
+"""docs/science_table.py: issue 16's decision rule, the Welch interval against the
+Welch-Satterthwaite formula written out, and the split of a cell's seeds into its two arms."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from docs import science_table
+from mjx_capture.config import EnvConfig, RunConfig, TrainConfig
+
+
+def _welch_by_hand(a, b):
+  a, b = np.asarray(a, float), np.asarray(b, float)
+  va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+  df = (va + vb) ** 2 / (va ** 2 / (len(a) - 1) + vb ** 2 / (len(b) - 1))
+  half = stats.t.ppf(0.975, df) * np.sqrt(va + vb)
+  d = a.mean() - b.mean()
+  return d, d - half, d + half
+
+
+@pytest.mark.parametrize("a,b", [([0.972, 0.962, 0.972], [0.978, 0.964, 0.950]),
+                                 ([0.9, 0.8], [0.5, 0.45, 0.55, 0.6]),
+                                 ([0.1, 0.2, 0.3, 0.35, 0.5], [0.3, 0.31])])
+def test_welch_interval_matches_the_formula(a, b):
+  np.testing.assert_allclose(science_table.welch(a, b), _welch_by_hand(a, b), rtol=1e-10)
+
+
+def test_welch_needs_two_seeds_per_arm_and_handles_no_spread():
+  with pytest.raises(science_table.ScienceError, match="2 seeds"):
+    science_table.welch([0.9], [0.8, 0.7])
+  assert science_table.welch([0.9, 0.9], [0.8, 0.8]) == pytest.approx((0.1, 0.1, 0.1))
+
+
+def test_verdict_follows_the_preregistered_rule():
+  v = science_table.verdict
+  assert v(0.06, 0.01, 0.11) == "helps"
+  assert v(0.04, 0.01, 0.07) == "undecided"  # excludes 0, but smaller than the margin
+  assert v(0.06, -0.01, 0.13) == "undecided"  # large, but the interval holds 0
+  assert v(0.005, -0.025, 0.034) == "does not help"  # the default cell of session 8
+  assert v(-0.2, -0.3, -0.1) == "does not help"  # touch hurts: the rule's "does not help"
+  assert v(0.0, -0.069, 0.070) == "undecided"
+
+
+def _cell(folder, seeds, blind, last):
+  os.makedirs(folder)
+  cfg = RunConfig(env=EnvConfig(tactile=True), train=TrainConfig(seeds=seeds, blind_touch_seeds=blind))
+  with open(os.path.join(folder, "config.json"), "w") as f:
+    json.dump(cfg.to_dict(), f)
+  rows = [{"success_rate": s, "last": {"success_rate": s - 0.01, "clean_success_rate": s - 0.1,
+                                       "touch_impulse": 10.0 * i}} for i, s in enumerate(last)]
+  with open(os.path.join(folder, "final.json"), "w") as f:
+    json.dump({"final_episodes": 2000, "env_steps_per_seed": 7_000_000, "seeds": rows}, f)
+
+
+def test_a_cell_is_split_into_its_arms_from_its_last_policies(tmp_path):
+  folder = str(tmp_path / "cell")
+  _cell(folder, 5, 2, [0.91, 0.92, 0.93, 0.81, 0.82])
+  c = science_table.read_cell(folder)
+  np.testing.assert_allclose(c.tactile, [0.90, 0.91, 0.92])  # the last policies, not the best
+  np.testing.assert_allclose(c.blind, [0.80, 0.81])  # the last seeds are the blind arm
+  assert (c.episodes, c.steps) == (2000, 7_000_000)
+  np.testing.assert_allclose(c.gentle["touch_impulse"][1], [30.0, 40.0])
+  assert "**helps**" in science_table.row(c)
+
+
+def test_a_folder_that_is_not_a_two_arm_cell_is_refused_in_one_line(tmp_path, capsys):
+  one_arm = str(tmp_path / "one_arm")
+  _cell(one_arm, 3, 0, [0.9, 0.9, 0.9])
+  with pytest.raises(science_table.ScienceError, match="not a two-arm cell"):
+    science_table.read_cell(one_arm)
+  with pytest.raises(SystemExit, match="no final.json"):
+    science_table.main([str(tmp_path / "missing")])
+  two = str(tmp_path / "two")
+  _cell(two, 4, 2, [0.96, 0.95, 0.97, 0.96])
+  assert science_table.main([two]) == 0
+  out = capsys.readouterr().out
+  assert "0.950, 0.940 (mean 0.945)" in out and "**does not help**" in out
