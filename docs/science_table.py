@@ -56,7 +56,10 @@ def read_cell(folder: str) -> Cell:
     raise ScienceError(f"{folder}: not a two-arm cell (blind_touch_seeds={train.blind_touch_seeds} of {train.seeds})")
   arm = [train.is_blind(i) for i in range(train.seeds)]
   last = [s["last"] for s in seeds]
-  split = lambda key: ([float(r[key]) for r, b in zip(last, arm) if not b], [float(r[key]) for r, b in zip(last, arm) if b])
+
+  def split(key):  # (tactile seeds, blind seeds)
+    return ([float(r[key]) for r, b in zip(last, arm) if not b], [float(r[key]) for r, b in zip(last, arm) if b])
+
   tactile, blind = split("success_rate")
   return Cell(folder, tactile, blind, int(final["final_episodes"]), int(final["env_steps_per_seed"]),
               {k: split(k) for k in GENTLENESS if k in last[0]})
