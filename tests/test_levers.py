@@ -128,6 +128,49 @@ def test_distributional_critic_fields_are_validated():
     SACConfig(critic_atoms=51, critic_v_min=5.0, critic_v_max=5.0)
 
 
+def _nstep_stream(envs, iters, seed=0):
+  """Random rewards, episode ends (some terminal) and masks of `envs` streams of `iters` steps."""
+  rng = np.random.default_rng(seed)
+  reward = rng.normal(size=(iters, envs)).astype(np.float32)
+  last = (rng.random((iters, envs)) < 0.25).astype(np.float32)
+  terminal = last * (rng.random((iters, envs)) < 0.5)
+  mask = (rng.random((iters, envs)) > 0.1).astype(np.float32)
+  return reward, last, terminal, mask
+
+
+def _nstep_buffer(stream, cap, groups, upto, pinned=0):
+  """A buffer of `cap` rows filled with the stream's first `upto` steps, one add per step; each
+  row's obs is (step, env) and its next_obs that + 0.5, so a sample says where it came from."""
+  from mjx_capture.agents import replay
+
+  reward, last, terminal, mask = stream
+  envs = reward.shape[1]
+  buf = replay.zeros(cap, 2, 1, episode_ends=True)
+  for t in range(upto):
+    obs = np.stack([np.full(envs, t), np.arange(envs)], 1).astype(np.float32)
+    batch = replay.Transition(obs, np.zeros((envs, 1), np.float32), reward[t], obs + 0.5, 1.0 - terminal[t],
+                              mask[t], last[t])
+    buf = replay.add(buf, batch, groups, pinned)
+  return buf
+
+
+def _check_window(got, i, t, e, stream, steps, gamma):
+  """Sample i (from step t of env e) against NumPy's walk of env e's stream from t: the window
+  stops at an episode's end or after `steps` transitions."""
+  reward, last, terminal, mask = stream
+  ret, k, m = 0.0, 0, 1.0
+  while True:
+    ret += gamma ** k * reward[t + k, e]
+    m = min(m, mask[t + k, e])
+    if last[t + k, e] or k == steps - 1:
+      break
+    k += 1
+  np.testing.assert_allclose(float(got.reward[i]), ret, rtol=1e-5, atol=1e-6)
+  np.testing.assert_allclose(np.asarray(got.next_obs[i]), [t + k + 0.5, e + 0.5])
+  np.testing.assert_allclose(float(got.discount[i]), gamma ** k * (1.0 - terminal[t + k, e]), rtol=1e-6)
+  assert float(got.mask[i]) == m
+
+
 @pytest.mark.parametrize("groups", [1, 2])
 def test_nstep_sample_matches_a_numpy_reference_across_episode_ends_and_wraparound(groups):
   """sample_nstep against n-step returns computed in NumPy from the raw per-env streams: the
@@ -138,17 +181,8 @@ def test_nstep_sample_matches_a_numpy_reference_across_episode_ends_and_wraparou
   envs, iters, steps, gamma = 4, 23, 3, 0.9
   per_group = envs // groups
   cap = groups * (7 * per_group + 1)  # wraps, and not a whole number of iterations per group
-  rng = np.random.default_rng(0)
-  reward = rng.normal(size=(iters, envs)).astype(np.float32)
-  last = (rng.random((iters, envs)) < 0.25).astype(np.float32)
-  terminal = last * (rng.random((iters, envs)) < 0.5)  # some ends are terminations
-  mask = (rng.random((iters, envs)) > 0.1).astype(np.float32)
-  buf = replay.zeros(cap, 2, 1, episode_ends=True)
-  for t in range(iters):
-    obs = np.stack([np.full(envs, t), np.arange(envs)], 1).astype(np.float32)
-    batch = replay.Transition(obs, np.zeros((envs, 1), np.float32), reward[t], obs + 0.5, 1.0 - terminal[t],
-                              mask[t], last[t])
-    buf = replay.add(buf, batch, groups)
+  stream = _nstep_stream(envs, iters)  # some episode ends are terminations
+  buf = _nstep_buffer(stream, cap, groups, iters)
   got = replay.sample_nstep(buf, jax.random.PRNGKey(1), 256, groups, steps, per_group, gamma)
   seen = set()
   for i in range(256):
@@ -156,28 +190,8 @@ def test_nstep_sample_matches_a_numpy_reference_across_episode_ends_and_wraparou
     seen.add(t)
     assert t + steps - 1 <= iters - 1, "a window ran past the newest transition"
     assert t >= iters - -(-(cap // groups) // per_group), "sampled a transition the ring overwrote"
-    ret, k, m = 0.0, 0, 1.0
-    while True:  # the reference: walk env e's stream from t
-      ret += gamma ** k * reward[t + k, e]
-      m = min(m, mask[t + k, e])
-      if last[t + k, e] or k == steps - 1:
-        break
-      k += 1
-    np.testing.assert_allclose(float(got.reward[i]), ret, rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(np.asarray(got.next_obs[i]), [t + k + 0.5, e + 0.5])
-    np.testing.assert_allclose(float(got.discount[i]), gamma ** k * (1.0 - terminal[t + k, e]), rtol=1e-6)
-    assert float(got.mask[i]) == m
+    _check_window(got, i, t, e, stream, steps, gamma)
   assert len(seen) >= 5  # the draw spans the buffer
-
-
-def _nstep_stream(envs, iters, seed=0):
-  """Random rewards, episode ends (some terminal) and masks of `envs` streams of `iters` steps."""
-  rng = np.random.default_rng(seed)
-  reward = rng.normal(size=(iters, envs)).astype(np.float32)
-  last = (rng.random((iters, envs)) < 0.25).astype(np.float32)
-  terminal = last * (rng.random((iters, envs)) < 0.5)
-  mask = (rng.random((iters, envs)) > 0.1).astype(np.float32)
-  return reward, last, terminal, mask
 
 
 @pytest.mark.parametrize("groups", [1, 2])
@@ -193,16 +207,8 @@ def test_nstep_sample_with_pinned_rows_reads_only_whole_windows_of_kept_data(gro
   cap_g = 7 * per_group + 1
   pinned = 2 * per_group + 1  # not a whole iteration: the seam cuts one
   span = (steps - 1) * per_group
-  reward, last, terminal, mask = _nstep_stream(envs, iters)
-
-  def fill(upto, pins):
-    buf = replay.zeros(groups * cap_g, 2, 1, episode_ends=True)
-    for t in range(upto):
-      obs = np.stack([np.full(envs, t), np.arange(envs)], 1).astype(np.float32)
-      batch = replay.Transition(obs, np.zeros((envs, 1), np.float32), reward[t], obs + 0.5, 1.0 - terminal[t],
-                                mask[t], last[t])
-      buf = replay.add(buf, batch, groups, pins)
-    return buf
+  stream = _nstep_stream(envs, iters)
+  fill = lambda upto, pins: _nstep_buffer(stream, groups * cap_g, groups, upto, pins)
 
   draw = lambda buf, pins, b: replay.sample_nstep(buf, jax.random.PRNGKey(1), b, groups, steps, per_group, gamma, pins)
   early = fill(5, pinned)  # 5 * per_group rows < cap_g: not full yet
@@ -223,17 +229,7 @@ def test_nstep_sample_with_pinned_rows_reads_only_whole_windows_of_kept_data(gro
     else:
       assert at >= max(pinned, count - ring), "sampled a transition the ring overwrote (or across the seam)"
       assert at + span <= count - 1, "a window ran past the newest transition"
-    ret, k, m = 0.0, 0, 1.0
-    while True:
-      ret += gamma ** k * reward[t + k, e]
-      m = min(m, mask[t + k, e])
-      if last[t + k, e] or k == steps - 1:
-        break
-      k += 1
-    np.testing.assert_allclose(float(got.reward[i]), ret, rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(np.asarray(got.next_obs[i]), [t + k + 0.5, e + 0.5])
-    np.testing.assert_allclose(float(got.discount[i]), gamma ** k * (1.0 - terminal[t + k, e]), rtol=1e-6)
-    assert float(got.mask[i]) == m
+    _check_window(got, i, t, e, stream, steps, gamma)
   p = in_pin / (in_pin + in_ring)
   sd = np.sqrt(n_draw * p * (1 - p))
   assert abs(from_pins - n_draw * p) < 4 * sd, (from_pins, n_draw * p)  # uniform over the valid starts
