@@ -103,6 +103,22 @@ def test_a_failed_checkpoint_write_keeps_the_last_one(tmp_path, monkeypatch):
     assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100, 200, 300]
 
 
+def test_a_cause_buried_in_a_long_tensorstore_message_is_named():
+  """CI's full disk came as a zarr open error: the OS cause mid-message, a long JSON spec after it."""
+  spec = '{"driver":"zarr","metadata":{"compressor":{"id":"zstd","level":1},"shape":[32,32]}}' * 8
+  long_path = "/tmp/pytest-of-root/pytest-7/popen-gw1/" + "d/" * 60
+  buried = ValueError(f'RESOURCE_EXHAUSTED: Error opening "zarr" driver: Error writing "l00068/.zarray" in '
+                      f'OCDBT database at local file "{long_path}": No space left on device [{spec}]')
+  short = checkpoint._short_reason(buried)
+  assert short.startswith("No space left on device: RESOURCE_EXHAUSTED") and len(short) < 350
+  coded = ValueError(f'RESOURCE_EXHAUSTED: Error writing "{long_path}" [os_error_code=\'28\'] [{spec}]')
+  assert checkpoint._short_reason(coded).startswith(os.strerror(28) + ": ")
+  plain = ValueError("RESOURCE_EXHAUSTED: write failed: No space left on device")
+  assert checkpoint._short_reason(plain) == str(plain)  # short and already named: unchanged
+  unknown = ValueError("x" * 400)
+  assert checkpoint._short_reason(unknown) == "x" * 120 + " ... " + "x" * 170
+
+
 def test_a_failed_export_keeps_the_previous_policy(tmp_path, monkeypatch):
   d = str(tmp_path / "run")
   loop.train(tiny(), d, progress=False)

@@ -10,8 +10,10 @@ with a message instead of a traceback from deep inside JAX.
 from __future__ import annotations
 
 import contextlib
+import errno
 import logging
 import os
+import re
 from typing import Any, Optional
 
 import jax
@@ -63,11 +65,28 @@ def save(directory: str, step: int, state: Any, config: dict, keep: int = 3,
   except Exception as e:  # orbax and tensorstore raise many types (OSError, ValueError, XlaRuntimeError)
     previous = [s for s in complete_steps(directory) if s != step]
     kept = f"the last complete checkpoint ({max(previous)}) is intact" if previous else "no earlier checkpoint exists"
-    reason = " ".join(str(e).split())
-    if len(reason) > 300:  # tensorstore's messages hold whole paths; the cause is at their end
-      reason = f"{reason[:120]} ... {reason[-170:]}"
+    reason = _short_reason(e)
     raise CheckpointError(f"writing checkpoint {step} to {directory} failed ({type(e).__name__}: {reason}); "
                           f"{kept}: fix the cause (e.g. free disk space) and continue with --resume") from None
+
+
+# The operating system's causes a user can act on; tensorstore buries them mid-message behind
+# whole paths and specs, so they are looked for in the full text and named first.
+_OS_CAUSES = tuple(os.strerror(c) for c in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES,
+                                            errno.EIO))
+
+
+def _short_reason(e: Exception) -> str:
+  reason = " ".join(str(e).split())
+  cause = next((c for c in _OS_CAUSES if c.lower() in reason.lower()), None)
+  code = re.search(r"os_error_code='?(\d+)", reason)  # tensorstore's errno, where it names one
+  if cause is None and code:
+    cause = os.strerror(int(code.group(1)))
+  if len(reason) > 300:  # whole paths and specs: keep the head, and the tail where causes often are
+    reason = f"{reason[:120]} ... {reason[-170:]}"
+  if cause and cause.lower() not in reason.lower():
+    reason = f"{cause}: {reason}"
+  return reason
 
 
 def _save(directory, step, keep, items, meta):
