@@ -255,6 +255,24 @@ def test_train_chunk_traces_once_on_capture_env():
   assert tr.trace_count == 1
 
 
+
+def test_a_restored_state_runs_the_programs_a_fresh_one_compiled(tmp_path):
+  """A resumed run pays no compile a fresh run of its config has paid: the restored state is
+  placed as the fresh one is, so the chunk lowers to the same program (the persistent cache's
+  key), and a policy loaded from disk evaluates in the program the run's own policy used."""
+  cfg = tiny_config()
+  tr = Trainer(cfg, CaptureEnv(cfg.env))
+  ts = tr.init()
+  checkpoint.save(str(tmp_path), 0, ts, {})
+  restored, _ = checkpoint.restore(str(tmp_path), tr.init())
+  assert tr.train_chunk.lower(ts).as_text() == tr.train_chunk.lower(restored).as_text()
+  key, n = jax.random.PRNGKey(3), cfg.train.eval_episodes
+  own = tr.evaluate(tr.policy_params(restored), restored.obs_stats, key, n)
+  host = jax.tree.map(np.asarray, (tr.policy_params(restored), restored.obs_stats))  # as load_policy gives
+  loaded = tr.evaluate(*host, key, n)
+  assert tr._evaluate._cache_size() == 1
+  np.testing.assert_array_equal(np.asarray(own["success"]), np.asarray(loaded["success"]))
+
 @pytest.mark.slow
 def test_eval_cli_renders_video(full_run, tmp_path):
   d, _ = full_run

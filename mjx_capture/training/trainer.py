@@ -129,7 +129,11 @@ class Trainer:
     self._reset_envs = mesh_lib.partitioned(jax.vmap(self.auto_env.reset), mesh)
     self.state_shardings = None if mesh is None else mesh_lib.trainer_state_shardings(
         jax.eval_shape(self.init_state, jax.random.PRNGKey(0)), mesh)
-    init_out, chunk_out = ({}, {}) if mesh is None else (
+    # On one device the state is committed to it from the start, as a restored checkpoint's
+    # arrays are: jit keys its programs on committed placement, so an uncommitted fresh state
+    # and a restored one would compile (and cache) the chunk and every evaluation twice.
+    self.placement = jax.sharding.SingleDeviceSharding(jax.devices()[0]) if mesh is None else None
+    init_out, chunk_out = ({"out_shardings": self.placement}, {}) if mesh is None else (
         {"out_shardings": self.state_shardings},
         {"out_shardings": (self.state_shardings, mesh_lib.replicated(mesh))})
     over_seeds = (lambda f, **kw: jax.vmap(f, **kw)) if self.seeds > 1 else (lambda f, **kw: f)
@@ -149,6 +153,8 @@ class Trainer:
     pending = self._eval_ready.pop(num_episodes, None)
     if pending is not None:
       pending.exception()  # waits; a failed compile is left for the call below to meet and report
+    if self.placement is not None:  # loaded policies and the run's own, placed alike: one program
+      policy_params, obs_stats = jax.device_put((policy_params, obs_stats), self.placement)
     return self._evaluate(policy_params, obs_stats, key, num_episodes, self.touch_gains)
 
   def compile_evaluations(self, ts: TrainerState, episode_counts: Sequence[int]) -> None:
