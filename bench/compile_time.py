@@ -3,6 +3,7 @@
   python bench/compile_time.py --preset gpu [--out bench/results.csv]
   python bench/compile_time.py --preset cpu --until eval --caches off --extra=--eval_every=3200 \
       [--extra=...,--compile_ahead=false --tag ahead_off]   # time to the first evaluation
+  python bench/compile_time.py --preset cpu --caches cold,resume   # a resumed run's start
 
 Runs `train.py --preset=P` three times, one after another, each as its own process: with the
 persistent compilation cache off, then cold (an empty cache folder), then warm (the folder the
@@ -10,8 +11,10 @@ cold run filled). Each is timed from the moment the process is launched until it
 train.csv is written (the first chunk of `iters_per_chunk` iterations has run, compile included:
 what a user waits for before the first progress update), then stopped. With `--until eval` the
 clock runs to the first row of eval.csv instead (the first evaluation's compile included, unless
-train.py compiled it ahead, meanwhile: --compile_ahead). The run folders and the cache folder are
-temporary.
+train.py compiled it ahead, meanwhile: --compile_ahead). `resume` times a `--resume` of a run
+that first trained one chunk to its end (checkpoint and export included) through the same cache
+folder: launch to the resumed run's first new chunk, with every program the run needs already
+compiled once. The run folders and the cache folder are temporary.
 """
 
 from __future__ import annotations
@@ -36,17 +39,30 @@ flags.DEFINE_float("timeout_s", 400, "Give up on a start after this long.")
 flags.DEFINE_string("out", "", "Also append rows to this results.csv ('' = print only).")
 flags.DEFINE_enum("until", "chunk", ["chunk", "eval"], "Stop the clock at the first train.csv row (chunk) or "
                   "the first eval.csv row (eval).")
-flags.DEFINE_list("caches", ["off", "cold", "warm"], "Which starts to time, in this order (warm needs cold before it).")
+flags.DEFINE_list("caches", ["off", "cold", "warm"], "Which starts to time, in this order (warm needs cold "
+                  "before it); `resume`: a --resume through the cache folder (after its own one-chunk run).")
 flags.DEFINE_string("tag", "", "Appended to the benchmark's name (compile_PRESET/TAG), e.g. ahead_off.")
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def first_row_s(cache: str, logdir: str) -> float:
+def train_cmd(cache: str, logdir: str, *more: str) -> list[str]:
+  return [sys.executable, os.path.join(ROOT, "train.py"), f"--preset={FLAGS.preset}",
+          f"--tactile={str(FLAGS.tactile).lower()}", f"--logdir={logdir}", f"--compile_cache={cache}",
+          "--progress=false", *FLAGS.extra, *more]
+
+
+def first_row_s(cache: str, logdir: str, resume: bool = False) -> float:
   """Seconds from launch to the first row of train.csv (or eval.csv: --until) of a train.py
-  process (stopped after)."""
-  cmd = [sys.executable, os.path.join(ROOT, "train.py"), f"--preset={FLAGS.preset}",
-         f"--tactile={str(FLAGS.tactile).lower()}", f"--logdir={logdir}", f"--compile_cache={cache}",
-         "--progress=false", *FLAGS.extra]
+  process (stopped after); with `resume`, to the first row a `--resume` of a finished one-chunk
+  run adds."""
+  rows_before = 0
+  if resume:  # one chunk trained to the run's end (a checkpoint), then resumed for more
+    done = subprocess.run(train_cmd(cache, logdir, "--total_steps=1"), capture_output=True, text=True)
+    if done.returncode != 0:
+      raise SystemExit(f"train.py (the run to resume) ended with rc {done.returncode}: {done.stderr.strip()[-500:]}")
+    with open(os.path.join(logdir, "train.csv" if FLAGS.until == "chunk" else "eval.csv")) as f:
+      rows_before = len(f.read().splitlines()) - 1
+  cmd = train_cmd(cache, logdir, *(("--resume", "--total_steps=1000000000") if resume else ()))
   csv_path = os.path.join(logdir, "train.csv" if FLAGS.until == "chunk" else "eval.csv")
   t0 = time.perf_counter()
   err_path = os.path.join(os.path.dirname(logdir), os.path.basename(logdir) + ".stderr")
@@ -56,7 +72,7 @@ def first_row_s(cache: str, logdir: str) -> float:
     while True:
       if os.path.exists(csv_path):
         with open(csv_path) as f:
-          if len(f.read().splitlines()) >= 2:
+          if len(f.read().splitlines()) >= 2 + rows_before:
             return time.perf_counter() - t0
       if proc.poll() is not None:
         err.close()
@@ -77,15 +93,15 @@ def main(_):
   cache = os.path.join(work, "cache")
   rows = []
   try:
-    folders = {"off": "", "cold": cache, "warm": cache}
+    folders = {"off": "", "cold": cache, "warm": cache, "resume": cache}
     bad = [c for c in FLAGS.caches if c not in folders]
     if bad:
-      raise SystemExit(f"compile_time.py: --caches takes off, cold, warm; got {', '.join(bad)}")
+      raise SystemExit(f"compile_time.py: --caches takes off, cold, warm, resume; got {', '.join(bad)}")
     if "warm" in FLAGS.caches and "cold" not in FLAGS.caches[:FLAGS.caches.index("warm")]:
       raise SystemExit("compile_time.py: --caches warm needs cold before it (the cold start fills the cache)")
     bench = f"compile_{FLAGS.preset}" + (f"/{FLAGS.tag}" if FLAGS.tag else "")
     for name in FLAGS.caches:
-      s = first_row_s(folders[name], os.path.join(work, f"run_{name}"))
+      s = first_row_s(folders[name], os.path.join(work, f"run_{name}"), resume=name == "resume")
       print(f"preset {FLAGS.preset}  cache {name:>4}: first {FLAGS.until} {s:6.1f} s after launch", flush=True)
       rows.append((bench, "", f"first_{FLAGS.until}_s_{name}", s))
   finally:
