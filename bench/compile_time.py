@@ -55,15 +55,15 @@ def first_row_s(cache: str, logdir: str, resume: bool = False) -> float:
   """Seconds from launch to the first row of train.csv (or eval.csv: --until) of a train.py
   process (stopped after); with `resume`, to the first row a `--resume` of a finished one-chunk
   run adds."""
+  csv_path = os.path.join(logdir, "train.csv" if FLAGS.until == "chunk" else "eval.csv")
   rows_before = 0
   if resume:  # one chunk trained to the run's end (a checkpoint), then resumed for more
     done = subprocess.run(train_cmd(cache, logdir, "--total_steps=1"), capture_output=True, text=True)
     if done.returncode != 0:
       raise SystemExit(f"train.py (the run to resume) ended with rc {done.returncode}: {done.stderr.strip()[-500:]}")
-    with open(os.path.join(logdir, "train.csv" if FLAGS.until == "chunk" else "eval.csv")) as f:
+    with open(csv_path) as f:
       rows_before = len(f.read().splitlines()) - 1
   cmd = train_cmd(cache, logdir, *(("--resume", "--total_steps=1000000000") if resume else ()))
-  csv_path = os.path.join(logdir, "train.csv" if FLAGS.until == "chunk" else "eval.csv")
   t0 = time.perf_counter()
   err_path = os.path.join(os.path.dirname(logdir), os.path.basename(logdir) + ".stderr")
   err = open(err_path, "w")  # a file, not a pipe: a chatty child never blocks on a full pipe

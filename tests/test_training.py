@@ -255,7 +255,6 @@ def test_train_chunk_traces_once_on_capture_env():
   assert tr.trace_count == 1
 
 
-
 def test_a_restored_state_runs_the_programs_a_fresh_one_compiled(tmp_path):
   """A resumed run pays no compile a fresh run of its config has paid: the restored state is
   placed as the fresh one is, so the chunk lowers to the same program (the persistent cache's
@@ -272,6 +271,7 @@ def test_a_restored_state_runs_the_programs_a_fresh_one_compiled(tmp_path):
   loaded = tr.evaluate(*host, key, n)
   assert tr._evaluate._cache_size() == 1
   np.testing.assert_array_equal(np.asarray(own["success"]), np.asarray(loaded["success"]))
+
 
 @pytest.mark.slow
 def test_eval_cli_renders_video(full_run, tmp_path):

@@ -163,7 +163,7 @@ class Trainer:
     meanwhile; XLA compiles on the host, mostly on one core). jit's own cache receives the
     executables: `evaluate` runs the very same programs, so the numbers do not change. The shapes
     are taken here, before `ts` is donated to a chunk."""
-    def spec(x):  # committed arrays (a device mesh) keep their sharding, as jit's cache key does
+    def spec(x):  # committed arrays (every state: Trainer.__init__) keep their sharding, as jit's key does
       return jax.ShapeDtypeStruct(x.shape, x.dtype, weak_type=x.aval.weak_type,
                                   sharding=x.sharding if x.committed else None)
     args = jax.tree.map(spec, (self.policy_params(ts), ts.obs_stats, jax.random.PRNGKey(0)))
