@@ -53,6 +53,27 @@ def test_seed_axis_equals_separate_runs():
   assert not all(np.allclose(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))  # seeds differ
 
 
+def test_a_run_lowers_its_programs_alike_whatever_the_process_traced_before():
+  """Trainer.prepare (the loop's first step) lowers the chunk and the evaluation to the same text,
+  the persistent cache's key, in a process that has already traced a run: a second run or a
+  resume in one process finds the programs the first one stored. Lowered without it, the second
+  trainer's chunk numbers its helper functions apart (the check can fail)."""
+  cfg = tiny(2, blind_touch_seeds=1)
+  env = CaptureEnv(cfg.env)
+  texts = []
+  for _ in range(2):
+    tr = Trainer(cfg, env)
+    ts = tr.init()
+    chunk = tr.prepare(ts).as_text()
+    evaluation = tr._evaluate.lower(tr.policy_params(ts), ts.obs_stats, jax.random.PRNGKey(0), 4,
+                                    tr.touch_gains).as_text()
+    texts.append((chunk, evaluation))
+    assert tr.trace_count == 1
+  assert texts[0] == texts[1]
+  tr = Trainer(cfg, env)
+  assert tr.train_chunk.lower(tr.init()).as_text() != texts[0][0]
+
+
 @pytest.mark.slow
 def test_multi_seed_run_logs_exports_resumes_and_scores_held_out(tmp_path):
   """A 2-seed run (its second seed blind, TrainConfig.blind_touch_seeds) logs, exports, scores

@@ -44,22 +44,30 @@ def run_cli(script, *args, timeout=600, env=None):
 @pytest.fixture(scope="module")
 def full_run_and_trainer(tmp_path_factory):
   """The tiny run, and the Trainer the loop built for it (to count what it traced: its
-  `traced_in` lists the thread that traced each evaluation program)."""
+  `traced_in` lists the thread that traced each evaluation program, `compiled_in` the thread of
+  each ahead-of-time compile)."""
   d = str(tmp_path_factory.mktemp("full"))
   built = []
 
   class Recorded(Trainer):
     def __init__(self, *args, **kw):
       super().__init__(*args, **kw)
-      self.traced_in = []
+      self.traced_in, self.compiled_in = [], []
       built.append(self)
 
     def evaluate_one(self, *args, **kw):  # runs only while jit traces it
       self.traced_in.append(threading.current_thread().name)
       return super().evaluate_one(*args, **kw)
 
+  compile_ahead = jax.stages.Lowered.compile
+
+  def compile_recorded(lowered, *args, **kw):
+    built[0].compiled_in.append(threading.current_thread().name)
+    return compile_ahead(lowered, *args, **kw)
+
   with pytest.MonkeyPatch.context() as mp:
     mp.setattr(runner, "Trainer", Recorded)
+    mp.setattr(jax.stages.Lowered, "compile", compile_recorded)
     [summary] = runner.train(tiny_config(), d, progress=False)
   [trainer] = built
   return d, summary, trainer
@@ -72,12 +80,14 @@ def full_run(full_run_and_trainer):
 
 @pytest.mark.slow
 def test_the_evaluation_compiled_ahead_is_the_one_the_run_uses(full_run_and_trainer):
-  """The loop compiles the evaluation program in the background at the start; the periodic
-  evaluations and the final one then run it: traced once, in that thread, nothing left pending."""
+  """The loop traces the evaluation program at the start, in its own thread (Trainer.prepare),
+  and compiles it in the background; the periodic evaluations and the final one then run it:
+  traced once, compiled once, nothing left pending."""
   d, _, trainer = full_run_and_trainer
   with open(os.path.join(d, "eval.csv")) as f:
     assert len(list(csv.DictReader(f))) == 2  # at 200 steps and the final one
-  assert trainer.traced_in == [COMPILE_THREAD] and not trainer._eval_ready
+  assert trainer.traced_in == [threading.main_thread().name] and not trainer._eval_ready
+  assert trainer.compiled_in == [COMPILE_THREAD]
 
 
 def _params(policy_dir):

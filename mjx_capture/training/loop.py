@@ -149,8 +149,7 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead)
   start_steps = steps_of(ts)
   if resume and start_steps >= tc.total_steps:
     raise RunError(f"{logdir} finished at {start_steps:,} env steps: raise --total_steps to train it further")
-  if compile_ahead and max_chunks is None:
-    trainer.compile_evaluations(ts, [tc.eval_episodes, tc.heldout_episodes])
+  trainer.prepare(ts, [tc.eval_episodes, tc.heldout_episodes] if compile_ahead and max_chunks is None else [])
   if not resume:  # a folder whose earlier run never reached a checkpoint: its logs start anew
     for name in ("train.csv", "eval.csv", "final.json"):
       if os.path.exists(os.path.join(logdir, name)):

@@ -157,12 +157,31 @@ class Trainer:
       policy_params, obs_stats = jax.device_put((policy_params, obs_stats), self.placement)
     return self._evaluate(policy_params, obs_stats, key, num_episodes, self.touch_gains)
 
+  def prepare(self, ts: TrainerState, episode_counts: Sequence[int] = ()):
+    """Traces the run's programs before its first chunk, from empty trace caches and in one
+    thread: the chunk for `ts`, then the evaluation for each of `episode_counts`, whose compile
+    goes on in the background (compile_evaluations). JAX names and shares a program's helper
+    functions by what its trace caches already hold, so the lowered text, which is the persistent
+    cache's key, would otherwise depend on what the process traced before: a resumed run, or a
+    second run in one process (tests, notebooks), would compile its programs again. Clearing the
+    caches also drops the process's compiled programs from memory; they come back from the
+    persistent cache. Returns the chunk's `jax.stages.Lowered`, which the first `train_chunk`
+    call reuses."""
+    jax.clear_caches()
+    lowered = self.train_chunk.lower(ts)
+    if episode_counts:
+      self.compile_evaluations(ts, episode_counts)
+    return lowered
+
   def compile_evaluations(self, ts: TrainerState, episode_counts: Sequence[int]) -> None:
     """Compiles the evaluation program for each episode count in a background thread, so that
     it is ready when the run first evaluates instead of being compiled then (the first chunk runs
     meanwhile; XLA compiles on the host, mostly on one core). jit's own cache receives the
     executables: `evaluate` runs the very same programs, so the numbers do not change. The shapes
-    are taken here, before `ts` is donated to a chunk."""
+    are taken here, before `ts` is donated to a chunk. The programs are traced here, in the
+    caller's thread, and only compiled in the background: two threads tracing at once fill JAX's
+    trace caches in an order that varies from run to run, and with it the lowered text, which is
+    the persistent cache's key."""
     def spec(x):  # committed arrays (every state: Trainer.__init__) keep their sharding, as jit's key does
       return jax.ShapeDtypeStruct(x.shape, x.dtype, weak_type=x.aval.weak_type,
                                   sharding=x.sharding if x.committed else None)
@@ -170,11 +189,17 @@ class Trainer:
     gains = jax.tree.map(spec, self.touch_gains)
     counts = [n for n in dict.fromkeys(episode_counts) if n > 0 and n not in self._eval_ready]
     futures = {n: Future() for n in counts}
+    lowered = {}
+    for n in counts:
+      try:
+        lowered[n] = self._evaluate.lower(*args, n, gains)
+      except Exception as e:  # noqa: BLE001 - handed to the caller through the future
+        futures[n].set_exception(e)
 
     def work():
-      for n in counts:
+      for n, low in lowered.items():
         try:
-          self._evaluate.lower(*args, n, gains).compile()
+          low.compile()
           futures[n].set_result(None)
         except BaseException as e:  # noqa: BLE001 - handed to the caller through the future
           futures[n].set_exception(e)
