@@ -1,5 +1,5 @@
 """Run by tests/test_sharding.py in a fresh process with 4 CPU devices
-(XLA_FLAGS=--xla_force_host_platform_device_count=4): trains the same seed on 1 and on 4 devices,
+(XLA_FLAGS=--xla_force_host_platform_device_count=4): trains the same seed on 4 devices and on 1,
 writes a checkpoint from the 4-device run and restores it on 1 device, and prints the
 measurements as one JSON line (the test asserts on them)."""
 
@@ -38,40 +38,61 @@ def main():
   assert jax.device_count() == 4, jax.devices()
   env = CaptureEnv(config(1, 4).env)
   key = jax.random.PRNGKey(3)
-  one, four, plain = (Trainer(config(d, g), env) for d, g in ((1, 4), (4, 4), (1, 1)))
-  ts1, ts4, tsp = one.init(key), four.init(key), plain.init(key)
-  out = {"init_diff": max_diff(params(ts1), params(ts4)),
-         "env_shards": len(ts4.env_state.obs.sharding.device_set),
-         "buffer_shards": len(ts4.buffer.data.obs.sharding.device_set),
-         "params_replicated": all(x.sharding.is_fully_replicated and len(x.sharding.device_set) == 4
-                                  for x in jax.tree.leaves(ts4.agent.actor_params)),
-         "buffer_local_rows": [s.data.shape[0] for s in ts4.buffer.data.obs.addressable_shards]}
+  out = {}
+  # One trainer after another, each prepared (Trainer.prepare) as train.py prepares a run, so
+  # that its programs are the ones tests/test_sharding.py's train.py run finds in the cache.
+  four = Trainer(config(4, 4), env)
+  ts4 = four.init(key)
+  out.update(env_shards=len(ts4.env_state.obs.sharding.device_set),
+             buffer_shards=len(ts4.buffer.data.obs.sharding.device_set),
+             params_replicated=all(x.sharding.is_fully_replicated and len(x.sharding.device_set) == 4
+                                   for x in jax.tree.leaves(ts4.agent.actor_params)),
+             buffer_local_rows=[s.data.shape[0] for s in ts4.buffer.data.obs.addressable_shards])
+  init4 = jax.device_get(params(ts4))
+  four.prepare(ts4, [8])
+  for _ in range(3):
+    ts4, m4 = four.train_chunk(ts4)
+  at3 = jax.device_get(ts4)
+  d = tempfile.mkdtemp()  # a checkpoint of the 4-device run, restored on 1 device below
+  checkpoint.save(d, int(ts4.env_steps), ts4, four.cfg.to_dict())
+  ts4, _ = four.train_chunk(ts4)
+  at4 = jax.device_get(ts4)
+  # Evaluation splits its episodes over the mesh and gives the one-device results.
+  e4 = four.evaluate(four.policy_params(ts4), ts4.obs_stats, key, 8)
+  out["eval_shards"] = len(e4["mean_total"].sharding.device_set)
+  e4 = jax.device_get(e4)
+  out["updates"] = int(ts4.agent.updates)
+
+  one = Trainer(config(1, 4), env)
+  ts1 = one.init(key)
+  out["init_diff"] = max_diff(jax.device_get(params(ts1)), init4)
+  one.prepare(ts1, [8])
   for _ in range(3):
     ts1, m1 = one.train_chunk(ts1)
-    ts4, m4 = four.train_chunk(ts4)
-    tsp, _ = plain.train_chunk(tsp)
-  out["updates"] = int(ts4.agent.updates)
-  out["param_diff"] = max_diff(params(ts1), params(ts4))
-  out["obs_diff"] = max_diff(ts1.env_state.obs, ts4.env_state.obs)
-  out["buffer_diff"] = max_diff(ts1.buffer.data, ts4.buffer.data)
+  out["param_diff"] = max_diff(params(ts1), params(at3))
+  out["obs_diff"] = max_diff(ts1.env_state.obs, at3.env_state.obs)
+  out["buffer_diff"] = max_diff(ts1.buffer.data, at3.buffer.data)
   out["loss_diff"] = max(abs(float(m1[k]) - float(m4[k])) for k in m1 if "loss" in k)
-  out["plain_vs_groups_diff"] = max_diff(params(tsp), params(ts1))  # the comparison is sensitive
   out["param_scale"] = max(float(np.max(np.abs(np.asarray(x)))) for x in jax.tree.leaves(params(ts1)))
-  # A checkpoint of the 4-device run restores on 1 device and carries on like the 4-device run.
-  with tempfile.TemporaryDirectory() as d:
-    checkpoint.save(d, int(ts4.env_steps), ts4, four.cfg.to_dict())
-    restored, _ = checkpoint.restore(d, one.init(key))
-  out["restore_diff"] = max_diff(restored, ts4)
+  e1 = jax.device_get(one.evaluate(one.policy_params(at4), at4.obs_stats, key, 8))
+  # Relative to each metric's scale: a stiff contact's peak force (thousands of N) moves by a few
+  # N when the split batch rounds differently, while the episode itself is the same.
+  out["eval_diff"] = max(max_diff(e1[k], e4[k]) / max(1.0, float(np.max(np.abs(e4[k])))) for k in e4)
+  out["eval_success_equal"] = bool(np.array_equal(e1["success"], e4["success"]))
+  # The 4-device checkpoint restores on 1 device and carries on like the 4-device run.
+  restored, _ = checkpoint.restore(d, one.init(key))
+  out["restore_diff"] = max_diff(restored, at3)
   out["restored_shards"] = len(restored.env_state.obs.sharding.device_set)
   restored, _ = one.train_chunk(restored)
-  ts4, _ = four.train_chunk(ts4)
-  out["after_restore_diff"] = max_diff(params(restored), params(ts4))
-  out["trace_counts"] = [one.trace_count, four.trace_count]
-  # Evaluation splits its episodes over the mesh and gives the one-device results.
-  e1 = one.evaluate(ts4.agent.actor_params, ts4.obs_stats, key, 8)
-  e4 = four.evaluate(ts4.agent.actor_params, ts4.obs_stats, key, 8)
-  out["eval_diff"] = max_diff(e1, e4)
-  out["eval_shards"] = len(e4["mean_total"].sharding.device_set)
+  out["after_restore_diff"] = max_diff(params(restored), params(at4))
+
+  plain = Trainer(config(1, 1), env)
+  tsp = plain.init(key)
+  plain.prepare(tsp)
+  for _ in range(3):
+    tsp, _ = plain.train_chunk(tsp)
+  out["plain_vs_groups_diff"] = max_diff(params(tsp), params(ts1))  # the comparison is sensitive
+  out["trace_counts"] = [one.trace_count, four.trace_count, plain.trace_count]
   print("RESULT " + json.dumps(out))
 
 

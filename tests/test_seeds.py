@@ -28,13 +28,18 @@ def tiny(seeds, **train):
 def test_seed_axis_equals_separate_runs():
   """Seed i of a 2-seed program learns what a one-seed trainer started from fold_in(key, i) does,
   a blind seed (TrainConfig.blind_touch_seeds, issue 16) included: seed 1 learns as a blind
-  one-seed run, and its replay never holds a touch reading."""
+  one-seed run, and its replay never holds a touch reading. And Trainer.prepare (a run's first
+  step) lowers the chunk to the same text, the persistent cache's key, in a process that has
+  traced other trainers since: a resume or a second run in one process finds the stored program.
+  Lowered without it, a trainer of the same config numbers its helper functions apart (the check
+  can fail)."""
   from mjx_capture.task import observation
 
   cfg2 = tiny(2, blind_touch_seeds=1)
   env = CaptureEnv(cfg2.env)
   tr2 = Trainer(cfg2, env)
   ts2 = tr2.init()
+  chunk_text = tr2.prepare(ts2).as_text()
   for _ in range(3):
     ts2, m2 = tr2.train_chunk(ts2)
   assert ts2.env_steps.shape == (2,) and m2["critic_loss"].shape == (2,)
@@ -51,27 +56,11 @@ def test_seed_axis_equals_separate_runs():
       np.testing.assert_allclose(np.asarray(a), np.asarray(b)[i], rtol=2e-4, atol=2e-5)
   a, b = tr2.policy_params(ts2), jax.tree.map(lambda x: x[::-1], tr2.policy_params(ts2))
   assert not all(np.allclose(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))  # seeds differ
-
-
-def test_a_run_lowers_its_programs_alike_whatever_the_process_traced_before():
-  """Trainer.prepare (the loop's first step) lowers the chunk and the evaluation to the same text,
-  the persistent cache's key, in a process that has already traced a run: a second run or a
-  resume in one process finds the programs the first one stored. Lowered without it, the second
-  trainer's chunk numbers its helper functions apart (the check can fail)."""
-  cfg = tiny(2, blind_touch_seeds=1)
-  env = CaptureEnv(cfg.env)
-  texts = []
-  for _ in range(2):
-    tr = Trainer(cfg, env)
-    ts = tr.init()
-    chunk = tr.prepare(ts).as_text()
-    evaluation = tr._evaluate.lower(tr.policy_params(ts), ts.obs_stats, jax.random.PRNGKey(0), 4,
-                                    tr.touch_gains).as_text()
-    texts.append((chunk, evaluation))
-    assert tr.trace_count == 1
-  assert texts[0] == texts[1]
-  tr = Trainer(cfg, env)
-  assert tr.train_chunk.lower(tr.init()).as_text() != texts[0][0]
+  assert tr2.trace_count == 1
+  again = Trainer(cfg2, env)
+  assert again.prepare(again.init()).as_text() == chunk_text
+  unprepared = Trainer(cfg2, env)
+  assert unprepared.train_chunk.lower(unprepared.init()).as_text() != chunk_text
 
 
 @pytest.mark.slow

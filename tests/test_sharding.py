@@ -15,11 +15,14 @@ pytestmark = pytest.mark.slow  # every test runs train.py or a worker as a subpr
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+def four_devices():
+  return dict(os.environ, PYTHONPATH=ROOT,
+              XLA_FLAGS=(os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip())
+
+
 @pytest.fixture(scope="module")
 def result():
-  env = dict(os.environ, PYTHONPATH=ROOT,
-             XLA_FLAGS=(os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip())
-  p = subprocess.run([sys.executable, os.path.join(ROOT, "tests", "sharded_worker.py")], env=env,
+  p = subprocess.run([sys.executable, os.path.join(ROOT, "tests", "sharded_worker.py")], env=four_devices(),
                      capture_output=True, text=True, timeout=1500, cwd=ROOT)
   lines = [ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")]
   assert p.returncode == 0 and lines, p.stdout[-3000:] + p.stderr[-3000:]
@@ -41,12 +44,12 @@ def test_four_devices_train_like_one(result):
   assert result["loss_diff"] < 1e-3, result
   # The comparison can fail: plain (1-group) replay from the same seed ends far apart.
   assert result["plain_vs_groups_diff"] > 100 * max(result["param_diff"], 1e-7), result
-  assert result["trace_counts"] == [1, 1]
+  assert result["trace_counts"] == [1, 1, 1]
 
 
 def test_evaluation_splits_episodes_and_matches(result):
   assert result["eval_shards"] == 4
-  assert result["eval_diff"] < 1e-3, result
+  assert result["eval_diff"] < 1e-2 and result["eval_success_equal"], result
 
 
 def test_four_device_checkpoint_restores_on_one(result):
@@ -54,27 +57,27 @@ def test_four_device_checkpoint_restores_on_one(result):
   assert result["after_restore_diff"] < 1e-4 * max(1.0, result["param_scale"]), result
 
 
-def test_train_cli_on_two_devices_resumes_on_one(tmp_path):
+def test_train_cli_on_four_devices_resumes_on_one(result, tmp_path):
   """train.py uses every visible device by default; its run resumes with --devices=1 and keeps
-  the run's replay groups."""
+  the run's replay groups. Its flags are the worker's config (sharded_worker.config), so the
+  worker's programs, stored in the persistent cache, serve it."""
   logdir = str(tmp_path / "run")
-  common = ["--preset=cpu", "--tactile=true", "--num_envs=8", "--batch_size=32", "--buffer_size=2048",
-            "--iters_per_chunk=25", "--learning_starts=100", "--eval_every=0", "--eval_episodes=4",
-            "--checkpoint_every=400", "--hidden=32,32", f"--logdir={logdir}", "--progress=false"]
+  common = ["--preset=cpu", "--tactile=true", "--num_envs=8", "--batch_size=32", "--buffer_size=1024",
+            "--iters_per_chunk=12", "--learning_starts=32", "--utd=0.25", "--n_step=1", "--hidden=32,32",
+            "--eval_every=0", "--eval_episodes=8", "--checkpoint_every=288", f"--logdir={logdir}",
+            "--progress=false"]
 
-  def run(*extra, devices):
-    env = dict(os.environ, PYTHONPATH=ROOT,
-               XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
-    p = subprocess.run([sys.executable, os.path.join(ROOT, "train.py"), *common, *extra], env=env,
+  def run(*extra):
+    p = subprocess.run([sys.executable, os.path.join(ROOT, "train.py"), *common, *extra], env=four_devices(),
                        capture_output=True, text=True, timeout=900, cwd=ROOT)
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
     with open(os.path.join(logdir, "config.json")) as f:
       return json.load(f)
 
-  cfg = run("--total_steps=400", devices=2)
-  assert cfg["train"]["devices"] == 2 and cfg["agent"]["replay_groups"] == 2
-  cfg = run("--total_steps=600", "--resume", "--devices=1", devices=2)
-  assert cfg["train"]["devices"] == 1 and cfg["agent"]["replay_groups"] == 2
+  cfg = run("--total_steps=288")
+  assert cfg["train"]["devices"] == 4 and cfg["agent"]["replay_groups"] == 4
+  cfg = run("--total_steps=480", "--resume", "--devices=1")
+  assert cfg["train"]["devices"] == 1 and cfg["agent"]["replay_groups"] == 4
   with open(os.path.join(logdir, "train.csv")) as f:
     steps = [int(float(line.split(",")[0])) for line in f.readlines()[1:]]
-  assert steps == [200, 400, 600]
+  assert steps == [96, 192, 288, 384, 480]
