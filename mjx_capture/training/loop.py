@@ -87,9 +87,10 @@ def train(cfg: RunConfig, logdir: str, resume: bool = False, progress: bool = Tr
   """Runs (or resumes) training into `logdir`; returns the final evaluation summary of each
   seed. `max_chunks` stops early after that many chunks in this call (used to test resumption);
   `provenance` is added to every exported policy's policy.json (e.g. command, device).
-  `compile_ahead` compiles the evaluation programs in the background while training starts
-  (Trainer.compile_evaluations: the same programs, ready sooner); a run that `max_chunks` will
-  stop early skips it, as it may never evaluate."""
+  The run's programs are traced first, from empty trace caches (Trainer.prepare), so that they
+  are the ones the persistent cache holds for this config. `compile_ahead` compiles the
+  evaluation programs in the background while training starts (the same programs, ready sooner);
+  a run that `max_chunks` will stop early skips it, as it may never evaluate."""
   try:
     os.makedirs(logdir, exist_ok=True)
     with RunLock(logdir, jax.process_index()):

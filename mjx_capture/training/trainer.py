@@ -177,22 +177,17 @@ class Trainer:
     """Compiles the evaluation program for each episode count in a background thread, so that
     it is ready when the run first evaluates instead of being compiled then (the first chunk runs
     meanwhile; XLA compiles on the host, mostly on one core). jit's own cache receives the
-    executables: `evaluate` runs the very same programs, so the numbers do not change. The shapes
-    are taken here, before `ts` is donated to a chunk. The programs are traced here, in the
-    caller's thread, and only compiled in the background: two threads tracing at once fill JAX's
-    trace caches in an order that varies from run to run, and with it the lowered text, which is
-    the persistent cache's key."""
-    def spec(x):  # committed arrays (every state: Trainer.__init__) keep their sharding, as jit's key does
-      return jax.ShapeDtypeStruct(x.shape, x.dtype, weak_type=x.aval.weak_type,
-                                  sharding=x.sharding if x.committed else None)
-    args = jax.tree.map(spec, (self.policy_params(ts), ts.obs_stats, jax.random.PRNGKey(0)))
-    gains = jax.tree.map(spec, self.touch_gains)
+    executables: `evaluate` runs the very same programs, so the numbers do not change. The programs
+    are traced here, from `ts` before a chunk donates it, in the caller's thread, and only compiled
+    in the background: two threads tracing at once fill JAX's trace caches in an order that varies
+    from run to run, and with it the lowered text, which is the persistent cache's key."""
+    args = (self.policy_params(ts), ts.obs_stats, jax.random.PRNGKey(0))
     counts = [n for n in dict.fromkeys(episode_counts) if n > 0 and n not in self._eval_ready]
     futures = {n: Future() for n in counts}
     lowered = {}
     for n in counts:
       try:
-        lowered[n] = self._evaluate.lower(*args, n, gains)
+        lowered[n] = self._evaluate.lower(*args, n, self.touch_gains)
       except Exception as e:  # noqa: BLE001 - handed to the caller through the future
         futures[n].set_exception(e)
 
