@@ -3,10 +3,15 @@ rule"): per cell, each seed's last policy on the held-out episodes, the tactile 
 the difference of their means with its 95% Welch interval over seeds, and the verdict.
 
   python docs/science_table.py results/science_cpu/bias2cm results/science_cpu/default
+  python docs/science_table.py --pool results/science_cpu/latency_confirm_a results/science_cpu/latency_confirm_b
 
 A cell is a `bench/train_seeds.py --blind_touch_seeds=N` run folder (final.json, config.json);
 the last N seeds are the blind arm. Prints one markdown row per cell (then the gentleness of
-both arms' last policies), as docs/science.md's results table has them.
+both arms' last policies), as docs/science.md's results table has them. With --pool the folders
+are one cell trained as several programs (the confirmation stage's new seeds, more than one
+program holds on the CPU): the same regime, budget and held-out episode count, each from its own
+base seed; their seeds are read as one set per arm. Each program scores both of its arms on one
+held-out key (its base seed's), so within a program the arms meet the same episodes.
 """
 
 from __future__ import annotations
@@ -65,6 +70,38 @@ def read_cell(folder: str) -> Cell:
               {k: split(k) for k in GENTLENESS if k in last[0]})
 
 
+def _identity(folder: str) -> tuple[dict, int]:
+  """What must agree for folders to pool (the run config without its base seed), and the seed."""
+  with open(os.path.join(folder, "config.json")) as f:
+    d = RunConfig.from_saved(json.load(f)).to_dict()
+  seed = d["train"].pop("seed")
+  for k in ("seeds", "blind_touch_seeds"):  # a program's share of the arms may differ
+    d["train"].pop(k)
+  return d, seed
+
+
+def pool(folders: list[str]) -> Cell:
+  """One cell from several programs of it: the same config but for the base seed (which must
+  differ, or the "new" seeds would repeat), the same budget and the same held-out episodes."""
+  if len(folders) < 2:
+    raise ScienceError("--pool needs at least two run folders")
+  cells = [read_cell(f) for f in folders]
+  ids = [_identity(f) for f in folders]
+  for f, c, (d, _) in zip(folders[1:], cells[1:], ids[1:]):
+    if d != ids[0][0]:
+      raise ScienceError(f"{f}: its configuration differs from {folders[0]}'s beyond the base seed: not one cell")
+    if (c.steps, c.episodes) != (cells[0].steps, cells[0].episodes):
+      raise ScienceError(f"{f}: {c.steps} steps and {c.episodes} held-out episodes, "
+                         f"{folders[0]} {cells[0].steps} and {cells[0].episodes}: not one cell")
+  bases = [seed for _, seed in ids]
+  if len(set(bases)) != len(bases):
+    raise ScienceError(f"the folders share a base seed ({bases}): their seeds would be the same seeds")
+  gentle = {k: (sum((c.gentle[k][0] for c in cells), []), sum((c.gentle[k][1] for c in cells), []))
+            for k in cells[0].gentle if all(k in c.gentle for c in cells)}
+  return Cell(" + ".join(folders), sum((c.tactile for c in cells), []), sum((c.blind for c in cells), []),
+              cells[0].episodes, cells[0].steps, gentle)
+
+
 def welch(a, b) -> tuple[float, float, float]:
   """mean(a) - mean(b) and its 95% Welch interval (unequal variances, Welch-Satterthwaite df)."""
   a, b = np.asarray(a, float), np.asarray(b, float)
@@ -105,9 +142,10 @@ def gentleness_row(cell: Cell) -> str:
 def main(argv=None) -> int:
   p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
   p.add_argument("cells", nargs="+", help="run folders of bench/train_seeds.py with a blind arm")
+  p.add_argument("--pool", action="store_true", help="read the folders as one cell trained in several programs")
   args = p.parse_args(argv)
   try:
-    cells = [read_cell(c) for c in args.cells]
+    cells = [pool(args.cells)] if args.pool else [read_cell(c) for c in args.cells]
   except (ScienceError, OSError, json.JSONDecodeError, KeyError) as e:
     raise SystemExit(f"science_table.py: {e}") from None
   print("| cell | budget | tactile: last policies | blind: last policies | d (95% Welch CI) | verdict |")

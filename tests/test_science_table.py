@@ -1,6 +1,7 @@
 """docs/science_table.py: issue 16's decision rule, the Welch interval against the
 Welch-Satterthwaite formula written out, and the split of a cell's seeds into its two arms."""
 
+import dataclasses
 import json
 import os
 
@@ -44,15 +45,16 @@ def test_verdict_follows_the_preregistered_rule():
   assert v(0.0, -0.069, 0.070) == "undecided"
 
 
-def _cell(folder, seeds, blind, last):
+def _cell(folder, seeds, blind, last, seed=0, env=None, steps=7_000_000):
   os.makedirs(folder)
-  cfg = RunConfig(env=EnvConfig(tactile=True), train=TrainConfig(seeds=seeds, blind_touch_seeds=blind))
+  train = TrainConfig(seeds=seeds, blind_touch_seeds=blind, seed=seed)
+  cfg = RunConfig(env=env or EnvConfig(tactile=True), train=train)
   with open(os.path.join(folder, "config.json"), "w") as f:
     json.dump(cfg.to_dict(), f)
   rows = [{"success_rate": s, "last": {"success_rate": s - 0.01, "clean_success_rate": s - 0.1,
                                        "touch_impulse": 10.0 * i}} for i, s in enumerate(last)]
   with open(os.path.join(folder, "final.json"), "w") as f:
-    json.dump({"final_episodes": 2000, "env_steps_per_seed": 7_000_000, "seeds": rows}, f)
+    json.dump({"final_episodes": 2000, "env_steps_per_seed": steps, "seeds": rows}, f)
 
 
 def test_a_cell_is_split_into_its_arms_from_its_last_policies(tmp_path):
@@ -78,3 +80,36 @@ def test_a_folder_that_is_not_a_two_arm_cell_is_refused_in_one_line(tmp_path, ca
   assert science_table.main([two]) == 0
   out = capsys.readouterr().out
   assert "0.950, 0.940 (mean 0.945)" in out and "**does not help**" in out
+
+
+def test_programs_of_one_cell_pool_into_one_set_of_seeds_per_arm(tmp_path, capsys):
+  """The confirmation stage's new seeds in two programs (--pool): one row whose arms are the
+  programs' arms together, and the Welch interval over all of them."""
+  a, b = str(tmp_path / "a"), str(tmp_path / "b")
+  _cell(a, 4, 2, [0.91, 0.93, 0.85, 0.86], seed=100)
+  _cell(b, 6, 3, [0.92, 0.90, 0.94, 0.84, 0.83, 0.87], seed=200)
+  c = science_table.pool([a, b])
+  np.testing.assert_allclose(c.tactile, [0.90, 0.92, 0.91, 0.89, 0.93])
+  np.testing.assert_allclose(c.blind, [0.84, 0.85, 0.83, 0.82, 0.86])
+  np.testing.assert_allclose(c.gentle["touch_impulse"][1], [20.0, 30.0, 30.0, 40.0, 50.0])
+  assert science_table.welch(c.tactile, c.blind) == pytest.approx(_welch_by_hand(c.tactile, c.blind))
+  assert science_table.main(["--pool", a, b]) == 0
+  out = capsys.readouterr().out
+  assert out.count("**helps**") == 1 and f"| {a} + {b} |" in out
+
+
+def test_folders_that_are_not_one_cell_do_not_pool(tmp_path):
+  a, same_seed, other_regime, shorter = (str(tmp_path / n) for n in ("a", "same_seed", "other_regime", "shorter"))
+  _cell(a, 4, 2, [0.91, 0.93, 0.85, 0.86], seed=100)
+  _cell(same_seed, 4, 2, [0.91, 0.93, 0.85, 0.86], seed=100)
+  delayed = dataclasses.replace(EnvConfig().randomization, obs_target_delay_steps=24)
+  _cell(other_regime, 4, 2, [0.91, 0.93, 0.85, 0.86], seed=200, env=EnvConfig(tactile=True, randomization=delayed))
+  _cell(shorter, 4, 2, [0.91, 0.93, 0.85, 0.86], seed=300, steps=6_000_000)
+  with pytest.raises(science_table.ScienceError, match="share a base seed"):
+    science_table.pool([a, same_seed])
+  with pytest.raises(science_table.ScienceError, match="differs .* beyond the base seed"):
+    science_table.pool([a, other_regime])
+  with pytest.raises(science_table.ScienceError, match="6000000 steps .*: not one cell"):
+    science_table.pool([a, shorter])
+  with pytest.raises(SystemExit, match="at least two"):
+    science_table.main(["--pool", a])
