@@ -27,6 +27,11 @@ from scipy import stats
 from mjx_capture.config import RunConfig
 
 MARGIN = 0.05  # the smallest difference the rule calls "helps" (docs/science.md)
+# Train fields in which the programs of one pooled cell may differ: each program's share of the
+# arms, and what only schedules the run (checkpoints, the wall-clock limit, devices, the update
+# loop's unrolling) without changing what a seed learns.
+POOL_MAY_DIFFER = ("seeds", "blind_touch_seeds", "checkpoint_every", "keep_checkpoints", "checkpoint_buffer",
+                   "time_limit_s", "devices", "update_unroll")
 GENTLENESS = ("clean_success_rate", "no_contact_success_rate", "episodes_with_contact", "touch_impulse",
               "peak_touch", "target_dv")
 
@@ -75,8 +80,8 @@ def _identity(folder: str) -> tuple[dict, int]:
   with open(os.path.join(folder, "config.json")) as f:
     d = RunConfig.from_saved(json.load(f)).to_dict()
   seed = d["train"].pop("seed")
-  for k in ("seeds", "blind_touch_seeds"):  # a program's share of the arms may differ
-    d["train"].pop(k)
+  for k in POOL_MAY_DIFFER:
+    d["train"].pop(k, None)
   return d, seed
 
 

@@ -45,9 +45,9 @@ def test_verdict_follows_the_preregistered_rule():
   assert v(0.0, -0.069, 0.070) == "undecided"
 
 
-def _cell(folder, seeds, blind, last, seed=0, env=None, steps=7_000_000):
+def _cell(folder, seeds, blind, last, seed=0, env=None, steps=7_000_000, **train):
   os.makedirs(folder)
-  train = TrainConfig(seeds=seeds, blind_touch_seeds=blind, seed=seed)
+  train = TrainConfig(seeds=seeds, blind_touch_seeds=blind, seed=seed, **train)
   cfg = RunConfig(env=env or EnvConfig(tactile=True), train=train)
   with open(os.path.join(folder, "config.json"), "w") as f:
     json.dump(cfg.to_dict(), f)
@@ -87,7 +87,7 @@ def test_programs_of_one_cell_pool_into_one_set_of_seeds_per_arm(tmp_path, capsy
   programs' arms together, and the Welch interval over all of them."""
   a, b = str(tmp_path / "a"), str(tmp_path / "b")
   _cell(a, 4, 2, [0.91, 0.93, 0.85, 0.86], seed=100)
-  _cell(b, 6, 3, [0.92, 0.90, 0.94, 0.84, 0.83, 0.87], seed=200)
+  _cell(b, 6, 3, [0.92, 0.90, 0.94, 0.84, 0.83, 0.87], seed=200, checkpoint_every=50_000, time_limit_s=9e3)
   c = science_table.pool([a, b])
   np.testing.assert_allclose(c.tactile, [0.90, 0.92, 0.91, 0.89, 0.93])
   np.testing.assert_allclose(c.blind, [0.84, 0.85, 0.83, 0.82, 0.86])
@@ -105,10 +105,14 @@ def test_folders_that_are_not_one_cell_do_not_pool(tmp_path):
   delayed = dataclasses.replace(EnvConfig().randomization, obs_target_delay_steps=24)
   _cell(other_regime, 4, 2, [0.91, 0.93, 0.85, 0.86], seed=200, env=EnvConfig(tactile=True, randomization=delayed))
   _cell(shorter, 4, 2, [0.91, 0.93, 0.85, 0.86], seed=300, steps=6_000_000)
+  other_schedule = str(tmp_path / "other_schedule")  # the periodic evaluations pick the best policies
+  _cell(other_schedule, 4, 2, [0.91, 0.93, 0.85, 0.86], seed=400, eval_every=123_000)
   with pytest.raises(science_table.ScienceError, match="share a base seed"):
     science_table.pool([a, same_seed])
   with pytest.raises(science_table.ScienceError, match="differs .* beyond the base seed"):
     science_table.pool([a, other_regime])
+  with pytest.raises(science_table.ScienceError, match="differs .* beyond the base seed"):
+    science_table.pool([a, other_schedule])
   with pytest.raises(science_table.ScienceError, match="6000000 steps .*: not one cell"):
     science_table.pool([a, shorter])
   with pytest.raises(SystemExit, match="at least two"):
