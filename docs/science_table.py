@@ -8,8 +8,8 @@ the difference of their means with its 95% Welch interval over seeds, and the ve
 A cell is a `bench/train_seeds.py --blind_touch_seeds=N` run folder (final.json, config.json);
 the last N seeds are the blind arm. Prints one markdown row per cell (then the gentleness of
 both arms' last policies), as docs/science.md's results table has them. With --pool the folders
-are one cell trained as several programs (the confirmation stage's new seeds, more than one
-program holds on the CPU): the same regime, budget and held-out episode count, each from its own
+are one cell trained as several programs (the confirmation stage's new seeds: more than one
+CPU program can hold): the same regime, budget and held-out episode count, each from its own
 base seed; their seeds are read as one set per arm. Each program scores both of its arms on one
 held-out key (its base seed's), so within a program the arms meet the same episodes.
 """
