@@ -24,14 +24,12 @@ from typing import NamedTuple
 import numpy as np
 from scipy import stats
 
-from mjx_capture.config import RunConfig
+from mjx_capture.config import SCHEDULING_FIELDS, RunConfig
 
 MARGIN = 0.05  # the smallest difference the rule calls "helps" (docs/science.md)
 # Train fields in which the programs of one pooled cell may differ: each program's share of the
-# arms, and what only schedules the run (checkpoints, the wall-clock limit, devices, the update
-# loop's unrolling) without changing what a seed learns.
-POOL_MAY_DIFFER = ("seeds", "blind_touch_seeds", "checkpoint_every", "keep_checkpoints", "checkpoint_buffer",
-                   "time_limit_s", "devices", "update_unroll")
+# arms, whether its checkpoints hold the buffer, and what only schedules a run.
+POOL_MAY_DIFFER = ("seeds", "blind_touch_seeds", "checkpoint_buffer", *sorted(SCHEDULING_FIELDS))
 GENTLENESS = ("clean_success_rate", "no_contact_success_rate", "episodes_with_contact", "touch_impulse",
               "peak_touch", "target_dv")
 

@@ -21,7 +21,7 @@ from mjx_capture.task import reward_terms
 from mjx_capture.validation import ConfigError, check, check_nonneg, check_range
 
 __all__ = ["ConfigError", "EnvConfig", "PRESETS", "RandomizationConfig", "RewardConfig", "RunConfig",
-           "SACConfig", "AgentConfig", "TrainConfig", "preset"]
+           "SACConfig", "AgentConfig", "SCHEDULING_FIELDS", "TrainConfig", "preset"]
 
 OBS_MODES = ("paper", "rot6d")
 
@@ -302,6 +302,13 @@ def _from_dict(cls, d: Mapping[str, Any]):
     else:
       kwargs[name] = value
   return cls(**kwargs)
+
+
+# TrainConfig fields that only schedule a run (when it saves and stops, on how many devices, how
+# its update loop is compiled) and leave what a seed learns unchanged. A resumed run may change
+# them (training/loop.py), and programs of one science cell may differ in them
+# (docs/science_table.py). tests/test_config.py checks that they name fields.
+SCHEDULING_FIELDS = frozenset({"checkpoint_every", "keep_checkpoints", "time_limit_s", "devices", "update_unroll"})
 
 
 @dataclasses.dataclass(frozen=True)

@@ -6,7 +6,16 @@ import re
 import pytest
 
 from mjx_capture import cli
-from mjx_capture.config import PRESETS, ConfigError, EnvConfig, RandomizationConfig, RewardConfig, preset
+from mjx_capture.config import (
+  PRESETS,
+  SCHEDULING_FIELDS,
+  ConfigError,
+  EnvConfig,
+  RandomizationConfig,
+  RewardConfig,
+  TrainConfig,
+  preset,
+)
 from mjx_capture.task import observation, reward_terms
 
 
@@ -122,3 +131,15 @@ def test_gpu_variants_change_only_their_documented_learner_fields(name, changed)
   diff = {f.name: getattr(cfg.agent, f.name) for f in dataclasses.fields(cfg.agent)
           if getattr(cfg.agent, f.name) != getattr(base.agent, f.name)}
   assert diff == changed
+
+
+def test_scheduling_fields_name_train_fields_that_resume_and_pool_may_change():
+  from docs.science_table import POOL_MAY_DIFFER
+  from mjx_capture.training.loop import RESUMABLE_CHANGES
+  fields = {f.name for f in dataclasses.fields(TrainConfig)}
+  assert SCHEDULING_FIELDS <= fields
+  assert SCHEDULING_FIELDS <= RESUMABLE_CHANGES <= fields
+  assert SCHEDULING_FIELDS <= set(POOL_MAY_DIFFER) <= fields
+  # what a seed learns from is never among them
+  for learned in ("seed", "num_envs", "total_steps", "iters_per_chunk"):
+    assert learned not in SCHEDULING_FIELDS

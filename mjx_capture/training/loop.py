@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_capture import policy
-from mjx_capture.config import RunConfig
+from mjx_capture.config import SCHEDULING_FIELDS, RunConfig
 from mjx_capture.task.env import CaptureEnv
 from mjx_capture.training import checkpoint
 from mjx_capture.training.evaluation import EVAL_SEED_OFFSET, summarize
@@ -32,10 +32,9 @@ from mjx_capture.training.logging import CsvLog, Progress, TensorBoard, fmt_time
 from mjx_capture.training.run_lock import RunLock
 from mjx_capture.training.trainer import Trainer
 
-# Train fields that may change between a run and its resumption (budget and schedule), and the
-# device count (a checkpoint restores on any number of devices).
-RESUMABLE_CHANGES = {"total_steps", "eval_every", "eval_episodes", "checkpoint_every",
-                     "keep_checkpoints", "time_limit_s", "devices", "heldout_episodes", "update_unroll"}
+# Train fields that may change between a run and its resumption: the budget, the evaluations and
+# what only schedules the run (a checkpoint restores on any number of devices).
+RESUMABLE_CHANGES = SCHEDULING_FIELDS | {"total_steps", "eval_every", "eval_episodes", "heldout_episodes"}
 
 
 class RunError(RuntimeError):
