@@ -91,3 +91,17 @@ def test_importing_the_package_starts_no_jax_backend():
           "assert not xla_bridge.backends_are_initialized(), 'a module started a JAX backend at import'\n")
   r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
   assert r.returncode == 0, r.stderr[-2000:]
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--variants=O2,O7"], "unknown variant or program O7"),
+    (["--programs=env_step,backward"], "unknown variant or program backward"),
+    (["--variants=O0", "--programs=rollout"], "include O2 in --variants"),
+    (["--repeats=0"], "--repeats must be >= 1"),
+])
+def test_compile_flags_bench_refuses_bad_arguments_in_one_line(args, words):
+  """bench/compile_flags.py names a bad variant, program or count before it starts any process."""
+  script = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "bench", "compile_flags.py")
+  r = subprocess.run([sys.executable, script, *args], capture_output=True, text=True, timeout=120)
+  assert r.returncode != 0 and words in r.stderr and "Traceback" not in r.stderr
+  assert len(r.stderr.strip().splitlines()) == 1
