@@ -20,6 +20,18 @@ def test_clean_and_no_contact_success_rates_count_the_right_episodes():
   assert s["no_contact_success_rate"] == pytest.approx(2 / 6)  # episodes 0 and 3
   assert s["clean_success_rate"] == pytest.approx(3 / 6)  # and episode 1 (3 N < 10 N)
   assert s["peak_touch"] == pytest.approx(108 / 6)
+  assert s["peak_touch_max"] == pytest.approx(80.0)  # the most violent episode, not hidden by the mean
+  assert s["target_dv_max"] == 0.0
+
+
+def test_the_largest_target_kick_is_reported_beside_the_mean():
+  n = 1000
+  ep = {k: np.zeros(n, np.float32) for k in evaluation.PER_EPISODE_KEYS}
+  ep["target_dv"][:] = 0.01
+  ep["target_dv"][417] = 3000.0  # one episode's target leaves at 3 km/s
+  s = evaluation.summarize(ep)
+  assert s["target_dv"] == pytest.approx((999 * 0.01 + 3000.0) / n, rel=1e-5)
+  assert s["target_dv_max"] == pytest.approx(3000.0)
 
 
 @pytest.mark.slow

@@ -130,9 +130,10 @@ def main() -> int:
     print(f"contact rate      {s['contact_rate']:.4f} of steps; {s['episodes_with_contact']:.3f} of episodes touch")
     print(f"clean captures    {s['clean_success_rate']:.3f} succeed with peak touch < "
           f"{evaluation.CLEAN_PEAK_TOUCH_N:g} N; {s['no_contact_success_rate']:.3f} without any contact")
-    print(f"peak touch        {s['peak_touch']:.2f} N (mean over episodes of each one's largest summed force)")
+    print(f"peak touch        {s['peak_touch']:.2f} N (mean over episodes of each one's largest summed force); "
+          f"largest {s['peak_touch_max']:.2f} N")
     print(f"contact impulse   {s['touch_impulse']:.3f} N s per episode (mean); contact changed the target's "
-          f"drift by {s['target_dv'] * 1000:.1f} mm/s (mean)")
+          f"drift by {s['target_dv'] * 1000:.1f} mm/s (mean), by {s['target_dv_max'] * 1000:.1f} mm/s at most")
     if FLAGS.touch_scale != 1.0:
       print(f"touch scale       the policy saw touch x{FLAGS.touch_scale:g}")
     print(f"first success     step {s['first_success_step']:.1f} (mean over successful episodes)")

@@ -108,4 +108,9 @@ def summarize(per_episode: dict) -> dict:
       continue
     sel = ep[cond] > 0 if cond else np.ones(n, bool)
     out[k[5:] if k.startswith("mean_") else k] = float(ep[k][sel].mean()) if sel.any() else math.nan
+  # The most violent single episode: a mean over 1000 can hide one contact that sent the target
+  # off at an unphysical speed (a deep penetration the solver resolved in one step).
+  for k in ("peak_touch", "target_dv"):
+    if k in ep:
+      out[f"{k}_max"] = float(ep[k].max())
   return out
