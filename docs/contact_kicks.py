@@ -1,0 +1,74 @@
+"""The contacts of a science cell's last policies, episode by episode: how hard each touching
+episode hit the target, and how often it still succeeded. final.json keeps only means, which one
+violent episode can carry (docs/science.md, "The episodes behind those means").
+
+  python docs/contact_kicks.py results/science_cpu/latency100ms --seeds 0 5 [--out kicks.jsonl]
+
+Replays each named seed's `policy_final` on the cell's held-out key (the base seed + 2 x
+EVAL_SEED_OFFSET, `final_episodes` episodes, as training/loop.py's held-out evaluation) and prints
+a JSON line per seed: its success (to check against final.json), the episodes that touch, the
+success among them, quantiles of the target's change of velocity and of the peak touch force over
+those episodes, and how many episodes changed the target's velocity by more than 1, 10 and 100 m/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+import numpy as np
+
+QUANTILES = (0.5, 0.9, 0.99, 1.0)
+KICKS_M_S = (1.0, 10.0, 100.0)
+
+
+def contact_summary(success, peak_touch, target_dv) -> dict:
+  """The per-episode arrays of one policy as the table of docs/science.md reads them."""
+  success, peak, dv = (np.asarray(x, float) for x in (success, peak_touch, target_dv))
+  touched = peak > 0
+  q = lambda x: [float(v) for v in np.quantile(x[touched], QUANTILES)] if touched.any() else []
+  return {"episodes": int(len(success)), "success": float(success.mean()), "touched": int(touched.sum()),
+          "success_among_touched": float(success[touched].mean()) if touched.any() else None,
+          "target_dv_quantiles": q(dv), "peak_touch_quantiles": q(peak),
+          "kicks_over_m_s": {f"{t:g}": int((dv > t).sum()) for t in KICKS_M_S}}
+
+
+def main(argv=None) -> int:
+  p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+  p.add_argument("cell", help="a bench/train_seeds.py run folder (final.json, seed<i>/policy_final)")
+  p.add_argument("--seeds", type=int, nargs="+", required=True, help="seed indices to replay")
+  p.add_argument("--out", default="", help="also append the JSON lines to this file")
+  args = p.parse_args(argv)
+  final_path = os.path.join(args.cell, "final.json")
+  if not os.path.exists(final_path):
+    raise SystemExit(f"contact_kicks.py: {args.cell}: no final.json (not a finished bench/train_seeds.py run)")
+  with open(final_path) as f:
+    final = json.load(f)
+  missing = [i for i in args.seeds if not os.path.exists(os.path.join(args.cell, f"seed{i}", "policy_final"))]
+  if missing:
+    raise SystemExit(f"contact_kicks.py: {args.cell}: no seed{missing[0]}/policy_final")
+  sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+  from mjx_capture import policy as policy_lib
+  from mjx_capture.config import RunConfig
+  from mjx_capture.training import evaluation
+
+  with open(os.path.join(args.cell, "config.json")) as f:
+    base_seed = RunConfig.from_saved(json.load(f)).train.seed
+  for i in args.seeds:
+    pol = policy_lib.load_policy(os.path.join(args.cell, f"seed{i}", "policy_final"))
+    ep, _ = evaluation.evaluate_policy(pol, pol.env_cfg, int(final["final_episodes"]),
+                                       seed=base_seed + 2 * evaluation.EVAL_SEED_OFFSET)
+    row = {"cell": args.cell, "seed": i, "touch_input_gain": pol.touch_input_gain,
+           "final_json_success": final["seeds"][i]["last"]["success_rate"],
+           **contact_summary(ep["success"], ep["peak_touch"], ep["target_dv"])}
+    print(json.dumps(row), flush=True)
+    if args.out:
+      with open(args.out, "a") as f:
+        f.write(json.dumps(row) + "\n")
+  return 0
+
+
+if __name__ == "__main__":
+  raise SystemExit(main())

@@ -1,0 +1,28 @@
+"""docs/contact_kicks.py: the per-episode contact table of docs/science.md, on episodes whose
+answer is known, and a folder that is not a finished cell refused in one line."""
+
+import pytest
+
+from docs import contact_kicks
+
+
+def test_only_touching_episodes_enter_the_quantiles_and_kicks_are_counted():
+  success = [1, 1, 0, 0, 1, 0]
+  peak = [0, 0, 50.0, 4.0e6, 20.0, 900.0]  # episodes 2-5 touch
+  dv = [0, 0, 0.5, 754.0, 0.1, 12.0]
+  s = contact_kicks.contact_summary(success, peak, dv)
+  assert s["episodes"] == 6 and s["success"] == pytest.approx(0.5) and s["touched"] == 4
+  assert s["success_among_touched"] == pytest.approx(0.25)  # episode 4 alone
+  assert s["target_dv_quantiles"][0] == pytest.approx((0.5 + 12.0) / 2)  # median of 0.1, 0.5, 12, 754
+  assert s["target_dv_quantiles"][-1] == 754.0 and s["peak_touch_quantiles"][-1] == 4.0e6
+  assert s["kicks_over_m_s"] == {"1": 2, "10": 2, "100": 1}
+
+
+def test_no_contact_at_all_has_no_quantiles():
+  s = contact_kicks.contact_summary([1, 0], [0, 0], [0, 0])
+  assert s["touched"] == 0 and s["success_among_touched"] is None and s["target_dv_quantiles"] == []
+
+
+def test_a_folder_without_final_json_is_refused(tmp_path):
+  with pytest.raises(SystemExit, match="no final.json"):
+    contact_kicks.main([str(tmp_path), "--seeds", "0"])
