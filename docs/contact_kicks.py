@@ -4,11 +4,16 @@ violent episode can carry (docs/science.md, "The episodes behind those means").
 
   python docs/contact_kicks.py results/science_cpu/latency100ms --seeds 0 5 [--out kicks.jsonl]
 
-Replays each named seed's `policy_final` on the cell's held-out key (the base seed + 2 x
-EVAL_SEED_OFFSET, `final_episodes` episodes, as training/loop.py's held-out evaluation) and prints
-a JSON line per seed: its success (to check against final.json), the episodes that touch, the
-success among them, quantiles of the target's change of velocity and of the peak touch force over
-those episodes, and how many episodes changed the target's velocity by more than 1, 10 and 100 m/s.
+Replays each named seed's `policy_final` on the cell's held-out key (evaluation.heldout_seed of
+the base seed, `final_episodes` episodes, as training/loop.py's held-out evaluation) and prints a
+JSON line per seed: its success (to check against final.json), the episodes that touch (a touch
+reading above 0 at some step: `peak_touch > 0`; summaries' `episodes_with_contact` counts geom
+contacts instead, so the two can differ by a few episodes), the success among them, quantiles of
+the target's change of velocity and of the peak touch force over those episodes, the mean change
+of velocity over all episodes, and how many episodes changed the target's velocity by more than
+1, 10 and 100 m/s (untouched targets keep their drift, so those are touching episodes) and how
+many of those still succeeded. A replay is compiled differently from the trainer's batched
+evaluation, so its contact episodes can end differently (docs/science.md).
 """
 
 from __future__ import annotations
@@ -31,8 +36,9 @@ def contact_summary(success, peak_touch, target_dv) -> dict:
   q = lambda x: [float(v) for v in np.quantile(x[touched], QUANTILES)] if touched.any() else []
   return {"episodes": int(len(success)), "success": float(success.mean()), "touched": int(touched.sum()),
           "success_among_touched": float(success[touched].mean()) if touched.any() else None,
-          "target_dv_quantiles": q(dv), "peak_touch_quantiles": q(peak),
-          "kicks_over_m_s": {f"{t:g}": int((dv > t).sum()) for t in KICKS_M_S}}
+          "target_dv_mean": float(dv.mean()), "target_dv_quantiles": q(dv), "peak_touch_quantiles": q(peak),
+          "kicks_over_m_s": {f"{t:g}": int((dv > t).sum()) for t in KICKS_M_S},
+          "kicks_over_m_s_that_succeeded": {f"{t:g}": int(((dv > t) & (success > 0)).sum()) for t in KICKS_M_S}}
 
 
 def main(argv=None) -> int:
@@ -41,25 +47,32 @@ def main(argv=None) -> int:
   p.add_argument("--seeds", type=int, nargs="+", required=True, help="seed indices to replay")
   p.add_argument("--out", default="", help="also append the JSON lines to this file")
   args = p.parse_args(argv)
-  final_path = os.path.join(args.cell, "final.json")
-  if not os.path.exists(final_path):
-    raise SystemExit(f"contact_kicks.py: {args.cell}: no final.json (not a finished bench/train_seeds.py run)")
-  with open(final_path) as f:
-    final = json.load(f)
-  missing = [i for i in args.seeds if not os.path.exists(os.path.join(args.cell, f"seed{i}", "policy_final"))]
-  if missing:
-    raise SystemExit(f"contact_kicks.py: {args.cell}: no seed{missing[0]}/policy_final")
   sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+  from mjx_capture.config import ConfigError, RunConfig
+  from mjx_capture.training.loop import seed_dir
+
+  try:
+    for name in ("final.json", "config.json"):
+      if not os.path.exists(os.path.join(args.cell, name)):
+        raise ValueError(f"{args.cell}: no {name} (not a finished bench/train_seeds.py run)")
+    with open(os.path.join(args.cell, "final.json")) as f:
+      final = json.load(f)
+    with open(os.path.join(args.cell, "config.json")) as f:
+      train = RunConfig.from_saved(json.load(f)).train
+    for i in args.seeds:
+      if not 0 <= i < train.seeds:
+        raise ValueError(f"{args.cell}: --seeds {i}: the run has seeds 0-{train.seeds - 1}")
+      if not os.path.exists(os.path.join(seed_dir(args.cell, train.seeds, i), "policy_final")):
+        raise ValueError(f"{args.cell}: seed {i} has no policy_final")
+  except (ValueError, ConfigError, OSError) as e:  # JSONDecodeError is a ValueError
+    raise SystemExit(f"contact_kicks.py: {e}") from None
   from mjx_capture import policy as policy_lib
-  from mjx_capture.config import RunConfig
   from mjx_capture.training import evaluation
 
-  with open(os.path.join(args.cell, "config.json")) as f:
-    base_seed = RunConfig.from_saved(json.load(f)).train.seed
   for i in args.seeds:
-    pol = policy_lib.load_policy(os.path.join(args.cell, f"seed{i}", "policy_final"))
+    pol = policy_lib.load_policy(os.path.join(seed_dir(args.cell, train.seeds, i), "policy_final"))
     ep, _ = evaluation.evaluate_policy(pol, pol.env_cfg, int(final["final_episodes"]),
-                                       seed=base_seed + 2 * evaluation.EVAL_SEED_OFFSET)
+                                       seed=evaluation.heldout_seed(train.seed))
     row = {"cell": args.cell, "seed": i, "touch_input_gain": pol.touch_input_gain,
            "final_json_success": final["seeds"][i]["last"]["success_rate"],
            **contact_summary(ep["success"], ep["peak_touch"], ep["target_dv"])}

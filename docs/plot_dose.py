@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 from scipy import stats  # noqa: E402
 
 from docs import science_table  # noqa: E402
-from mjx_capture.config import RunConfig  # noqa: E402
+from mjx_capture.config import ConfigError, RunConfig  # noqa: E402
 
 
 def _config(folder: str) -> RunConfig:
@@ -150,9 +150,12 @@ def main(argv=None) -> int:
     if len(args.cells) < 2:
       raise science_table.ScienceError("a dose-response needs at least two levels")
     levels = read_levels(args.cells, args.field)
-  except (science_table.ScienceError, OSError, json.JSONDecodeError, KeyError) as e:
+    lines = table(levels, args.field)
+    if args.out and not os.path.isdir(os.path.dirname(os.path.abspath(args.out))):
+      raise science_table.ScienceError(f"--out={args.out}: its folder does not exist")
+  except (science_table.ScienceError, ConfigError, OSError, json.JSONDecodeError, KeyError) as e:
     raise SystemExit(f"plot_dose.py: {e}") from None
-  print("\n".join(table(levels, args.field)))
+  print("\n".join(lines))
   if args.out:
     plot(levels, args.field, args.out)
     print(f"wrote {args.out}")

@@ -24,14 +24,16 @@ from typing import NamedTuple
 import numpy as np
 from scipy import stats
 
-from mjx_capture.config import SCHEDULING_FIELDS, RunConfig
+from mjx_capture.config import SCHEDULING_FIELDS, ConfigError, RunConfig
 
 MARGIN = 0.05  # the smallest difference the rule calls "helps" (docs/science.md)
 # Train fields in which the programs of one pooled cell may differ: each program's share of the
 # arms, whether its checkpoints hold the buffer, and what only schedules a run.
 POOL_MAY_DIFFER = ("seeds", "blind_touch_seeds", "checkpoint_buffer", *sorted(SCHEDULING_FIELDS))
+# The means of touch_impulse, peak_touch and target_dv can be carried by one violent episode
+# (docs/science.md, "The episodes behind those means"): the maxima beside them say when.
 GENTLENESS = ("clean_success_rate", "no_contact_success_rate", "episodes_with_contact", "touch_impulse",
-              "peak_touch", "target_dv")
+              "peak_touch", "target_dv", "peak_touch_max", "target_dv_max")
 
 
 class Cell(NamedTuple):
@@ -149,12 +151,12 @@ def main(argv=None) -> int:
   args = p.parse_args(argv)
   try:
     cells = [pool(args.cells)] if args.pool else [read_cell(c) for c in args.cells]
-  except (ScienceError, OSError, json.JSONDecodeError, KeyError) as e:
+    rows = [row(c) for c in cells]
+  except (ScienceError, ConfigError, OSError, json.JSONDecodeError, KeyError) as e:
     raise SystemExit(f"science_table.py: {e}") from None
   print("| cell | budget | tactile: last policies | blind: last policies | d (95% Welch CI) | verdict |")
   print("|---|---|---|---|---|---|")
-  for c in cells:
-    print(row(c))
+  print("\n".join(rows))
   print()
   print("| cell | gentleness of the last policies, mean over seeds: tactile vs blind |")
   print("|---|---|")

@@ -137,9 +137,10 @@ def test_scheduling_fields_name_train_fields_that_resume_and_pool_may_change():
   from docs.science_table import POOL_MAY_DIFFER
   from mjx_capture.training.loop import RESUMABLE_CHANGES
   fields = {f.name for f in dataclasses.fields(TrainConfig)}
-  assert SCHEDULING_FIELDS <= fields
-  assert SCHEDULING_FIELDS <= RESUMABLE_CHANGES <= fields
-  assert SCHEDULING_FIELDS <= set(POOL_MAY_DIFFER) <= fields
-  # what a seed learns from is never among them
-  for learned in ("seed", "num_envs", "total_steps", "iters_per_chunk"):
-    assert learned not in SCHEDULING_FIELDS
+  assert SCHEDULING_FIELDS == {"checkpoint_every", "keep_checkpoints", "time_limit_s", "devices", "update_unroll"}
+  assert SCHEDULING_FIELDS <= fields and RESUMABLE_CHANGES <= fields and set(POOL_MAY_DIFFER) <= fields
+  # beyond the schedule, a resume may change the budget and the evaluations; pooled programs
+  # their share of the arms and whether checkpoints hold the buffer
+  assert RESUMABLE_CHANGES - SCHEDULING_FIELDS == {"total_steps", "eval_every", "eval_episodes", "heldout_episodes"}
+  assert set(POOL_MAY_DIFFER) - SCHEDULING_FIELDS == {"seeds", "blind_touch_seeds", "checkpoint_buffer"}
+  assert len(POOL_MAY_DIFFER) == len(set(POOL_MAY_DIFFER))

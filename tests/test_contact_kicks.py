@@ -16,6 +16,8 @@ def test_only_touching_episodes_enter_the_quantiles_and_kicks_are_counted():
   assert s["target_dv_quantiles"][0] == pytest.approx((0.5 + 12.0) / 2)  # median of 0.1, 0.5, 12, 754
   assert s["target_dv_quantiles"][-1] == 754.0 and s["peak_touch_quantiles"][-1] == 4.0e6
   assert s["kicks_over_m_s"] == {"1": 2, "10": 2, "100": 1}
+  assert s["kicks_over_m_s_that_succeeded"] == {"1": 0, "10": 0, "100": 0}
+  assert s["target_dv_mean"] == pytest.approx((0.5 + 754.0 + 0.1 + 12.0) / 6)
 
 
 def test_no_contact_at_all_has_no_quantiles():
@@ -26,3 +28,13 @@ def test_no_contact_at_all_has_no_quantiles():
 def test_a_folder_without_final_json_is_refused(tmp_path):
   with pytest.raises(SystemExit, match="no final.json"):
     contact_kicks.main([str(tmp_path), "--seeds", "0"])
+
+
+def test_a_seed_the_run_lacks_is_refused_before_any_replay(tmp_path):
+  from test_science_table import _cell
+  _cell(tmp_path / "c", 4, 2, [0.9, 0.9, 0.8, 0.8])
+  with pytest.raises(SystemExit, match="--seeds 4: the run has seeds 0-3"):
+    contact_kicks.main([str(tmp_path / "c"), "--seeds", "4"])
+  with pytest.raises(SystemExit, match="seed 1 has no policy_final") as e:
+    contact_kicks.main([str(tmp_path / "c"), "--seeds", "1"])
+  assert str(e.value).startswith("contact_kicks.py: ")

@@ -1,8 +1,6 @@
 """docs/plot_dose.py: the dose-response of one regime's axis, levels read from the cells' own
 config, the rule applied per level, and cells that differ in more than the level refused."""
 
-import os
-
 import numpy as np
 import pytest
 from test_science_table import _cell
@@ -50,7 +48,7 @@ def test_t_interval_matches_scipy():
     (dict(env=_env(24), steps=1_000_000), "differs from"),
     (dict(env=_env(0), seed=7), "share the level"),
 ])
-def test_cells_that_are_not_one_axis_are_refused_in_one_line(tmp_path, capsys, other, words):
+def test_cells_that_are_not_one_axis_are_refused_in_one_line(tmp_path, other, words):
   _cell(tmp_path / "a", 4, 2, [0.9, 0.9, 0.8, 0.8], env=_env(0))
   _cell(tmp_path / "b", 4, 2, [0.9, 0.9, 0.8, 0.8], **other)
   with pytest.raises(SystemExit, match=words) as e:
@@ -67,4 +65,13 @@ def test_an_unknown_field_or_a_single_level_is_refused(tmp_path):
     plot_dose.main(["--field", "randomization", str(tmp_path / "a"), str(tmp_path / "b")])
   with pytest.raises(SystemExit, match="at least two levels"):
     plot_dose.main(["--field", FIELD, str(tmp_path / "a")])
-  assert os.path.exists(tmp_path / "a" / "config.json")
+  with pytest.raises(SystemExit, match="its folder does not exist"):
+    plot_dose.main(["--field", FIELD, str(tmp_path / "a"), str(tmp_path / "b"),
+                    "--out", str(tmp_path / "no" / "p.png")])
+
+
+def test_an_arm_of_one_seed_is_refused_in_one_line_not_a_traceback(tmp_path):
+  _cell(tmp_path / "a", 3, 1, [0.9, 0.9, 0.8], env=_env(0))
+  _cell(tmp_path / "b", 3, 1, [0.9, 0.9, 0.8], env=_env(12))
+  with pytest.raises(SystemExit, match="plot_dose.py: the Welch interval needs at least 2 seeds"):
+    plot_dose.main(["--field", FIELD, str(tmp_path / "a"), str(tmp_path / "b")])

@@ -117,3 +117,9 @@ def test_folders_that_are_not_one_cell_do_not_pool(tmp_path):
     science_table.pool([a, shorter])
   with pytest.raises(SystemExit, match="at least two"):
     science_table.main(["--pool", a])
+
+
+def test_an_arm_of_one_seed_is_refused_in_one_line(tmp_path):
+  _cell(tmp_path / "a", 3, 1, [0.9, 0.9, 0.8])
+  with pytest.raises(SystemExit, match="science_table.py: the Welch interval needs at least 2 seeds"):
+    science_table.main([str(tmp_path / "a")])

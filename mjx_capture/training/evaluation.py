@@ -26,6 +26,11 @@ CLEAN_PEAK_TOUCH_N = 10.0
 EVAL_SEED_OFFSET = 1_000_003
 
 
+def heldout_seed(train_seed: int) -> int:
+  """The seed of a run's held-out episodes (final.json), disjoint from training and selection."""
+  return train_seed + 2 * EVAL_SEED_OFFSET
+
+
 def run_episodes(env: CaptureEnv, act: Callable, key: jax.Array, num_episodes: int,
                  record: bool = False, place: Callable = lambda x: x):
   """act(obs_batch) -> action_batch. Returns per-episode metrics (and, with `record`, the

@@ -27,7 +27,7 @@ from mjx_capture import policy
 from mjx_capture.config import SCHEDULING_FIELDS, RunConfig
 from mjx_capture.task.env import CaptureEnv
 from mjx_capture.training import checkpoint
-from mjx_capture.training.evaluation import EVAL_SEED_OFFSET, summarize
+from mjx_capture.training.evaluation import EVAL_SEED_OFFSET, heldout_seed, summarize
 from mjx_capture.training.logging import CsvLog, Progress, TensorBoard, fmt_time
 from mjx_capture.training.run_lock import RunLock
 from mjx_capture.training.trainer import Trainer
@@ -261,7 +261,7 @@ def heldout(trainer: Trainer, cfg: RunConfig, logdir: str, ts, best: dict, steps
   """Scores every seed's best (as exported) and last policy on `heldout_episodes` episodes of a
   key that neither training nor the selecting evaluations use; writes final.json."""
   seeds, n = cfg.train.seeds, cfg.train.heldout_episodes
-  key = jax.random.PRNGKey(cfg.train.seed + 2 * EVAL_SEED_OFFSET)
+  key = jax.random.PRNGKey(heldout_seed(cfg.train.seed))
   loaded = [policy.load_policy(os.path.join(seed_dir(logdir, seeds, i), "policy_best")) for i in range(seeds)]
   stack = (lambda xs: xs[0]) if seeds == 1 else (lambda xs: jnp.stack(xs))
   best_params = jax.tree.map(lambda *xs: stack(list(xs)), *[p.params for p in loaded])
