@@ -12,7 +12,8 @@ compile is paid in full and no two overlap. The programs, all of the tactile env
   call, after one call of warm-up), and how far its final qpos lies from the default flags' (max
   absolute difference; the variant that changes numerics shows here before any test fails).
 Rows (with --out): compile_cpu/{program}_{variant} compile_s (mean over repeats), and
-env_cpu/rollout_{variant} env_steps_per_s and qpos_max_abs_diff. bench/RESULTS.md discusses them.
+env_cpu/rollout_random_{variant} env_steps_per_s and qpos_max_abs_diff (session 19's
+env_cpu/rollout_* rows came from zero actions). bench/RESULTS.md discusses them.
 """
 
 from __future__ import annotations
@@ -79,7 +80,8 @@ def _child(program: str) -> dict:
   lowered = fn.lower(*args)
   t1 = time.perf_counter()
   compiled = lowered.compile()
-  out = {"lower_s": t1 - t0, "compile_s": time.perf_counter() - t1}
+  out = {"lower_s": t1 - t0, "compile_s": time.perf_counter() - t1,
+         "cache_enabled": bool(jax.config.jax_enable_compilation_cache)}
   if program == "rollout":
     s = jax.block_until_ready(compiled(state))  # warm-up call
     t = time.perf_counter()
@@ -90,7 +92,8 @@ def _child(program: str) -> dict:
 
 
 def _run(variant: str, program: str, qpos_out: str) -> dict:
-  env = dict(os.environ, JAX_ENABLE_COMPILATION_CACHE="false")
+  # The CPU alone (the rows say compile_cpu), and no persistent cache: every compile paid in full.
+  env = dict(os.environ, JAX_ENABLE_COMPILATION_CACHE="false", JAX_PLATFORMS="cpu")
   env["XLA_FLAGS"] = " ".join(f for f in (os.environ.get("XLA_FLAGS", ""), VARIANTS[variant]) if f)
   cmd = [sys.executable, os.path.abspath(__file__), f"--child={program}", f"--qpos_out={qpos_out}"]
   try:
@@ -99,9 +102,12 @@ def _run(variant: str, program: str, qpos_out: str) -> dict:
     raise SystemExit(f"compile_flags.py: {program} under {variant} took over {FLAGS.timeout_s:.0f} s")
   lines = [ln for ln in done.stdout.splitlines() if ln.startswith("{")]
   if done.returncode != 0 or not lines:
-    raise SystemExit(f"compile_flags.py: {program} under {variant} ended with rc {done.returncode}: "
-                     f"{done.stderr.strip()[-400:]}")
-  return json.loads(lines[-1])
+    last = (done.stderr.strip().splitlines() or ["(no stderr)"])[-1][-300:]
+    raise SystemExit(f"compile_flags.py: {program} under {variant} ended with rc {done.returncode}: {last}")
+  out = json.loads(lines[-1])
+  if out.pop("cache_enabled"):
+    raise SystemExit(f"compile_flags.py: {program} under {variant} ran with the compilation cache on")
+  return out
 
 
 def _measure(work: str) -> list:
@@ -123,8 +129,8 @@ def _measure(work: str) -> list:
         diff = float(np.max(np.abs(qpos[variant] - qpos["O2"])))
         speed = float(np.median([x["env_steps_per_s"] for x in runs]))
         print(f"{variant:>10}  rollout: {speed:,.0f} env steps/s, final qpos within {diff:.2e} of O2's", flush=True)
-        rows += [(f"env_cpu/rollout_{variant}", n, "env_steps_per_s", speed),
-                 (f"env_cpu/rollout_{variant}", n, "qpos_max_abs_diff", diff)]
+        rows += [(f"env_cpu/rollout_random_{variant}", n, "env_steps_per_s", speed),
+                 (f"env_cpu/rollout_random_{variant}", n, "qpos_max_abs_diff", diff)]
   return rows
 
 

@@ -305,7 +305,8 @@ def _from_dict(cls, d: Mapping[str, Any]):
 
 
 # TrainConfig fields that only schedule a run (when it saves and stops, on how many devices, how
-# its update loop is compiled) and leave what a seed learns unchanged. A resumed run may change
+# its update loop is compiled): what a seed learns stays the same in distribution, though not bit
+# for bit where the compiled program changes (devices, update_unroll). A resumed run may change
 # them (training/loop.py), and programs of one science cell may differ in them
 # (docs/science_table.py). tests/test_config.py checks that they name fields.
 SCHEDULING_FIELDS = frozenset({"checkpoint_every", "keep_checkpoints", "time_limit_s", "devices", "update_unroll"})
