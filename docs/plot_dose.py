@@ -51,14 +51,11 @@ def _get(env_dict: dict, field: str):
 
 def _without(d: dict, field: str) -> dict:
   """The run config as a dict with the level's field and what pooled programs may differ in removed."""
-  d = json.loads(json.dumps(d))
+  d = science_table.identity(d)[0]
   node, parts = d["env"], field.split(".")
   for part in parts[:-1]:
     node = node[part]
   node.pop(parts[-1])
-  d["train"].pop("seed")
-  for k in science_table.POOL_MAY_DIFFER:
-    d["train"].pop(k, None)
   return d
 
 

@@ -78,7 +78,12 @@ def read_cell(folder: str) -> Cell:
 def _identity(folder: str) -> tuple[dict, int]:
   """What must agree for folders to pool (the run config without its base seed), and the seed."""
   with open(os.path.join(folder, "config.json")) as f:
-    d = RunConfig.from_saved(json.load(f)).to_dict()
+    return identity(RunConfig.from_saved(json.load(f)).to_dict())
+
+
+def identity(d: dict) -> tuple[dict, int]:
+  """A run config's dict without its base seed and what pooled programs may differ in; the seed."""
+  d = json.loads(json.dumps(d))
   seed = d["train"].pop("seed")
   for k in POOL_MAY_DIFFER:
     d["train"].pop(k, None)
