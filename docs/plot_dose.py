@@ -32,12 +32,7 @@ import numpy as np  # noqa: E402
 from scipy import stats  # noqa: E402
 
 from docs import science_table  # noqa: E402
-from mjx_capture.config import ConfigError, RunConfig  # noqa: E402
-
-
-def _config(folder: str) -> RunConfig:
-  with open(os.path.join(folder, "config.json")) as f:
-    return RunConfig.from_saved(json.load(f))
+from mjx_capture.config import ConfigError  # noqa: E402
 
 
 def _get(env_dict: dict, field: str):
@@ -65,7 +60,7 @@ def read_levels(specs: list[str], field: str) -> list[tuple[float, float, scienc
   for spec in specs:
     folders = spec.split("+")
     cell = science_table.pool(folders) if len(folders) > 1 else science_table.read_cell(folders[0])
-    cfg = _config(folders[0])
+    cfg = science_table.read_config(folders[0])
     value = _get(cfg.env.to_dict(), field)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
       raise science_table.ScienceError(f"--field={field} is {value!r} in {folders[0]}: not a number")

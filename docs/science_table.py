@@ -49,16 +49,23 @@ class ScienceError(ValueError):
   pass
 
 
+def read_config(folder: str) -> RunConfig:
+  """The run config a cell's folder was trained with (its config.json)."""
+  path = os.path.join(folder, "config.json")
+  if not os.path.exists(path):
+    raise ScienceError(f"{folder}: no config.json (not a finished bench/train_seeds.py run)")
+  with open(path) as f:
+    return RunConfig.from_saved(json.load(f))
+
+
 def read_cell(folder: str) -> Cell:
   """The last policies' held-out outcomes of one cell, split into its two arms."""
-  paths = [os.path.join(folder, n) for n in ("final.json", "config.json")]
-  for p in paths:
-    if not os.path.exists(p):
-      raise ScienceError(f"{folder}: no {os.path.basename(p)} (not a finished bench/train_seeds.py run)")
-  with open(paths[0]) as f:
+  path = os.path.join(folder, "final.json")
+  if not os.path.exists(path):
+    raise ScienceError(f"{folder}: no final.json (not a finished bench/train_seeds.py run)")
+  with open(path) as f:
     final = json.load(f)
-  with open(paths[1]) as f:
-    train = RunConfig.from_saved(json.load(f)).train
+  train = read_config(folder).train
   seeds = final["seeds"]
   if len(seeds) != train.seeds:
     raise ScienceError(f"{folder}: final.json has {len(seeds)} seeds, config.json {train.seeds}")
@@ -77,8 +84,7 @@ def read_cell(folder: str) -> Cell:
 
 def _identity(folder: str) -> tuple[dict, int]:
   """What must agree for folders to pool (the run config without its base seed), and the seed."""
-  with open(os.path.join(folder, "config.json")) as f:
-    return identity(RunConfig.from_saved(json.load(f)).to_dict())
+  return identity(read_config(folder).to_dict())
 
 
 def identity(d: dict) -> tuple[dict, int]:
