@@ -35,7 +35,7 @@ from bench import common  # noqa: E402
 from mjx_capture.config import EnvConfig  # noqa: E402
 from mjx_capture.task.env import CaptureEnv  # noqa: E402
 from mjx_capture.training import evaluation as evaluate  # noqa: E402
-from mjx_capture.training.evaluation import EVAL_SEED_OFFSET  # noqa: E402
+from mjx_capture.training.evaluation import selection_seed  # noqa: E402
 
 FLAGS = flags.FLAGS
 flags.DEFINE_bool("tactile", True, "Tactile observation.")
@@ -107,7 +107,7 @@ def main(_):
     return evaluate.run_episodes(env, jax.vmap(lambda o: policy(o, key0)[0]), key,
                                  FLAGS.eval_episodes)
 
-  eval_key = jax.random.PRNGKey(FLAGS.seed + EVAL_SEED_OFFSET)
+  eval_key = jax.random.PRNGKey(selection_seed(FLAGS.seed))
   curve, summary = [], None
   for steps, wall_s, p in kept:
     summary = evaluate.summarize(jax.device_get(score(p, eval_key)))

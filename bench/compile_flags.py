@@ -1,7 +1,7 @@
 """What XLA's compiler flags do to the env step: its compile time, its speed and its numerics.
 
   python bench/compile_flags.py [--variants=O2,O0,O1,cheap_llvm] [--programs=env_step,mjx_step,rollout] \
-      [--repeats=2] [--out=bench/results.csv]
+      [--repeats=1] [--out=bench/results.csv]
 
 Each (variant, program, repeat) runs as its own process, one after another, with the variant's
 flags added to XLA_FLAGS before JAX starts and the persistent compilation cache off, so that every
@@ -11,9 +11,11 @@ compile is paid in full and no two overlap. The programs, all of the tactile env
 - rollout: a 100-step `lax.scan` of env.step on 64 envs, random actions: its compile, its env steps/s (the second
   call, after one call of warm-up), and how far its final qpos lies from the default flags' (max
   absolute difference; the variant that changes numerics shows here before any test fails).
-Rows (with --out): compile_cpu/{program}_{variant} compile_s (mean over repeats), and
-env_cpu/rollout_random_{variant} env_steps_per_s and qpos_max_abs_diff (session 19's
-env_cpu/rollout_* rows came from zero actions). bench/RESULTS.md discusses them.
+Every repeat's final qpos must equal the first's (a variant whose rollout is not deterministic is
+reported, not averaged). Rows (with --out), stamped with the device the children ran on:
+compile_cpu/{program}_{variant} compile_s (mean over repeats), and
+env_cpu/rollout_random_{variant} env_steps_per_s (median over repeats) and qpos_max_abs_diff.
+bench/RESULTS.md discusses them.
 """
 
 from __future__ import annotations
@@ -38,8 +40,9 @@ VARIANTS = {
     "O0": "--xla_backend_optimization_level=0",
     "cheap_llvm": "--xla_llvm_disable_expensive_passes=true",
 }
-PROGRAMS = ("env_step", "mjx_step", "rollout")
-STEP_ENVS, ROLLOUT_ENVS, ROLLOUT_STEPS = 4, 64, 100
+ENVS = {"env_step": 4, "mjx_step": 4, "rollout": 64}  # program -> batch of envs
+PROGRAMS = tuple(ENVS)
+ROLLOUT_STEPS = 100
 
 FLAGS = flags.FLAGS
 flags.DEFINE_list("variants", list(VARIANTS), f"Flag variants, in this order: {', '.join(VARIANTS)}.")
@@ -57,11 +60,12 @@ def _child(program: str) -> dict:
   import jax.numpy as jnp
   from mujoco import mjx
 
+  from bench import common
   from mjx_capture.config import EnvConfig
   from mjx_capture.task.env import CaptureEnv
 
   env = CaptureEnv(EnvConfig(tactile=True))
-  n = ROLLOUT_ENVS if program == "rollout" else STEP_ENVS
+  n = ENVS[program]
   state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), n))
   action = jnp.zeros((n, env.action_size))
   if program == "env_step":
@@ -81,7 +85,7 @@ def _child(program: str) -> dict:
   t1 = time.perf_counter()
   compiled = lowered.compile()
   out = {"lower_s": t1 - t0, "compile_s": time.perf_counter() - t1,
-         "cache_enabled": bool(jax.config.jax_enable_compilation_cache)}
+         "cache_enabled": bool(jax.config.jax_enable_compilation_cache), "device": common.device_name()}
   if program == "rollout":
     s = jax.block_until_ready(compiled(state))  # warm-up call
     t = time.perf_counter()
@@ -110,28 +114,35 @@ def _run(variant: str, program: str, qpos_out: str) -> dict:
   return out
 
 
-def _measure(work: str) -> list:
-  """Every (variant, program, repeat) as its own process; the rows to record."""
-  rows, qpos = [], {}
+def _measure(work: str) -> tuple[list, str]:
+  """Every (variant, program, repeat) as its own process; the rows to record and the device."""
+  rows, qpos, devices = [], {}, set()
   for variant in sorted(FLAGS.variants, key=lambda v: v != "O2"):  # O2 first: the reference qpos
     for program in FLAGS.programs:
       runs = []
       for r in range(FLAGS.repeats):
         path = os.path.join(work, f"{variant}_{r}.npy")
         runs.append(_run(variant, program, path))
+        devices.add(runs[-1].pop("device"))
         print(f"{variant:>10} {program:>8} #{r}: lower {runs[-1]['lower_s']:5.1f} s  compile "
               f"{runs[-1]['compile_s']:5.1f} s" + (f"  {runs[-1]['env_steps_per_s']:8,.0f} env steps/s"
                                                    if "env_steps_per_s" in runs[-1] else ""), flush=True)
-      n = ROLLOUT_ENVS if program == "rollout" else STEP_ENVS
+      n = ENVS[program]
       rows.append((f"compile_cpu/{program}_{variant}", n, "compile_s", float(np.mean([x["compile_s"] for x in runs]))))
       if program == "rollout":
-        qpos[variant] = np.load(os.path.join(work, f"{variant}_0.npy"))
+        repeats = [np.load(os.path.join(work, f"{variant}_{r}.npy")) for r in range(FLAGS.repeats)]
+        if any(not np.array_equal(q, repeats[0]) for q in repeats[1:]):
+          raise SystemExit(f"compile_flags.py: the rollout under {variant} is not deterministic: "
+                           "its repeats end in different qpos")
+        qpos[variant] = repeats[0]
         diff = float(np.max(np.abs(qpos[variant] - qpos["O2"])))
         speed = float(np.median([x["env_steps_per_s"] for x in runs]))
         print(f"{variant:>10}  rollout: {speed:,.0f} env steps/s, final qpos within {diff:.2e} of O2's", flush=True)
         rows += [(f"env_cpu/rollout_random_{variant}", n, "env_steps_per_s", speed),
                  (f"env_cpu/rollout_random_{variant}", n, "qpos_max_abs_diff", diff)]
-  return rows
+  if len(devices) != 1:
+    raise SystemExit(f"compile_flags.py: the children ran on different devices: {sorted(devices)}")
+  return rows, devices.pop()
 
 
 def main(argv):
@@ -149,20 +160,22 @@ def main(argv):
                      f"(variants: {', '.join(VARIANTS)}; programs: {', '.join(PROGRAMS)})")
   if FLAGS.repeats < 1:
     raise SystemExit(f"compile_flags.py: --repeats must be >= 1, got {FLAGS.repeats}")
+  if not FLAGS.timeout_s > 0:
+    raise SystemExit(f"compile_flags.py: --timeout_s must be > 0, got {FLAGS.timeout_s}")
   if "rollout" in FLAGS.programs and "O2" not in FLAGS.variants:
     raise SystemExit("compile_flags.py: the rollout's numerics are compared with O2's: include O2 in --variants")
   work = tempfile.mkdtemp(prefix="compile_flags_")
   try:
-    rows = _measure(work)
+    rows, device = _measure(work)
   finally:
     shutil.rmtree(work, ignore_errors=True)
   import jax  # only now: JAX must not start in this process while the children run
 
   from bench import common
 
-  print(f"{common.device_name()}  jax {jax.__version__}")
+  print(f"{device}  jax {jax.__version__}")
   if FLAGS.out:
-    common.append_rows(rows, FLAGS.out)
+    common.append_rows(rows, FLAGS.out, device=device)  # the children's device, forced to the CPU
 
 
 if __name__ == "__main__":

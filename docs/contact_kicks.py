@@ -7,13 +7,13 @@ violent episode can carry (docs/science.md, "The episodes behind those means").
 Replays each named seed's `policy_final` on the cell's held-out key (evaluation.heldout_seed of
 the base seed, `final_episodes` episodes, as training/loop.py's held-out evaluation) and prints a
 JSON line per seed: its success (to check against final.json), the episodes that touch (a touch
-reading above 0 at some step: `peak_touch > 0`; summaries' `episodes_with_contact` counts geom
-contacts instead, so the two can differ by a few episodes), the success among them, quantiles of
-the target's change of velocity and of the peak touch force over those episodes, the mean change
-of velocity over all episodes, and how many episodes changed the target's velocity by more than
-1, 10 and 100 m/s (untouched targets keep their drift, so those are touching episodes) and how
-many of those still succeeded. A replay is compiled differently from the trainer's batched
-evaluation, so its contact episodes can end differently (docs/science.md).
+reading above 0 at some step: `peak_touch > 0`; summaries' `episodes_with_contact`, the share of
+episodes with a geom contact, times the episode count can differ from it by a few episodes), the
+success among them, quantiles of the target's change of velocity and of the peak touch force over
+those episodes, the mean change of velocity over all episodes, and how many episodes changed the
+target's velocity by more than 1, 10 and 100 m/s (untouched targets keep their drift, so those
+are touching episodes) and how many of those still succeeded. A replay is compiled differently
+from the trainer's batched evaluation, so its contact episodes can end differently (docs/science.md).
 """
 
 from __future__ import annotations
@@ -48,31 +48,36 @@ def main(argv=None) -> int:
   p.add_argument("--out", default="", help="also append the JSON lines to this file")
   args = p.parse_args(argv)
   sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-  from mjx_capture.config import ConfigError, RunConfig
+  from docs import science_table
+  from mjx_capture.config import ConfigError
+  from mjx_capture.training.checkpoint import CheckpointError
   from mjx_capture.training.loop import seed_dir
 
+  def refuse(e):
+    raise SystemExit(f"contact_kicks.py: {e}") from None
+
   try:
-    for name in ("final.json", "config.json"):
-      if not os.path.exists(os.path.join(args.cell, name)):
-        raise ValueError(f"{args.cell}: no {name} (not a finished bench/train_seeds.py run)")
-    with open(os.path.join(args.cell, "final.json")) as f:
-      final = json.load(f)
-    with open(os.path.join(args.cell, "config.json")) as f:
-      train = RunConfig.from_saved(json.load(f)).train
+    train = science_table.read_config(args.cell).train
+    final = science_table.read_final(args.cell, train)
     for i in args.seeds:
       if not 0 <= i < train.seeds:
         raise ValueError(f"{args.cell}: --seeds {i}: the run has seeds 0-{train.seeds - 1}")
       if not os.path.exists(os.path.join(seed_dir(args.cell, train.seeds, i), "policy_final")):
         raise ValueError(f"{args.cell}: seed {i} has no policy_final")
-  except (ValueError, ConfigError, OSError) as e:  # JSONDecodeError is a ValueError
-    raise SystemExit(f"contact_kicks.py: {e}") from None
+    if args.out and not os.path.isdir(os.path.dirname(os.path.abspath(args.out))):
+      raise ValueError(f"--out={args.out}: its folder does not exist")
+  except (ValueError, ConfigError, OSError) as e:  # ScienceError and JSONDecodeError are ValueErrors
+    refuse(e)
   from mjx_capture import policy as policy_lib
   from mjx_capture.training import evaluation
 
   for i in args.seeds:
-    pol = policy_lib.load_policy(os.path.join(seed_dir(args.cell, train.seeds, i), "policy_final"))
-    ep, _ = evaluation.evaluate_policy(pol, pol.env_cfg, int(final["final_episodes"]),
-                                       seed=evaluation.heldout_seed(train.seed))
+    try:  # a tampered or mismatched policy is refused in one line, like eval.py's
+      pol = policy_lib.load_policy(os.path.join(seed_dir(args.cell, train.seeds, i), "policy_final"))
+      ep, _ = evaluation.evaluate_policy(pol, pol.env_cfg, int(final["final_episodes"]),
+                                         seed=evaluation.heldout_seed(train.seed))
+    except (CheckpointError, ValueError, ConfigError, OSError) as e:
+      refuse(f"{args.cell}: seed {i}: {e}")
     row = {"cell": args.cell, "seed": i, "touch_input_gain": pol.touch_input_gain,
            "final_json_success": final["seeds"][i]["last"]["success_rate"],
            **contact_summary(ep["success"], ep["peak_touch"], ep["target_dv"])}

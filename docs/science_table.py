@@ -58,17 +58,32 @@ def read_config(folder: str) -> RunConfig:
     return RunConfig.from_saved(json.load(f))
 
 
-def read_cell(folder: str) -> Cell:
-  """The last policies' held-out outcomes of one cell, split into its two arms."""
+def read_final(folder: str, train) -> dict:
+  """A cell's final.json (bench/train_seeds.py's held-out summary), checked to hold every seed
+  of its run config's `train` and the keys the readers need."""
   path = os.path.join(folder, "final.json")
   if not os.path.exists(path):
     raise ScienceError(f"{folder}: no final.json (not a finished bench/train_seeds.py run)")
   with open(path) as f:
     final = json.load(f)
+  if not isinstance(final, dict) or not isinstance(final.get("seeds"), list):
+    raise ScienceError(f"{folder}: final.json is not bench/train_seeds.py's summary (no list of seeds)")
+  for key in ("final_episodes", "env_steps_per_seed"):
+    if key not in final:
+      raise ScienceError(f"{folder}: final.json has no {key}")
+  if len(final["seeds"]) != train.seeds:
+    raise ScienceError(f"{folder}: final.json has {len(final['seeds'])} seeds, config.json {train.seeds}")
+  if not all(isinstance(s, dict) and isinstance(s.get("last"), dict) and "success_rate" in s["last"]
+             for s in final["seeds"]):
+    raise ScienceError(f"{folder}: final.json lacks a seed's last-policy success_rate")
+  return final
+
+
+def read_cell(folder: str) -> Cell:
+  """The last policies' held-out outcomes of one cell, split into its two arms."""
   train = read_config(folder).train
+  final = read_final(folder, train)
   seeds = final["seeds"]
-  if len(seeds) != train.seeds:
-    raise ScienceError(f"{folder}: final.json has {len(seeds)} seeds, config.json {train.seeds}")
   if train.blind_touch_seeds == 0 or train.blind_touch_seeds == train.seeds:
     raise ScienceError(f"{folder}: not a two-arm cell (blind_touch_seeds={train.blind_touch_seeds} of {train.seeds})")
   arm = [train.is_blind(i) for i in range(train.seeds)]

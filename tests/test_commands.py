@@ -98,6 +98,7 @@ def test_importing_the_package_starts_no_jax_backend():
     (["--programs=env_step,backward"], "unknown variant or program backward"),
     (["--variants=O0", "--programs=rollout"], "include O2 in --variants"),
     (["--repeats=0"], "--repeats must be >= 1"),
+    (["--timeout_s=0"], "--timeout_s must be > 0"),
 ])
 def test_compile_flags_bench_refuses_bad_arguments_in_one_line(args, words):
   """bench/compile_flags.py names a bad variant, program or count before it starts any process."""

@@ -22,14 +22,14 @@ def test_levels_are_read_from_the_configs_sorted_and_drawn_in_milliseconds(tmp_p
   _cell(tmp_path / "d48b", 4, 2, [0.84, 0.78, 0.64, 0.58], env=_env(48), seed=200)
   specs = [str(tmp_path / "d24"), str(tmp_path / "d0"), f"{tmp_path / 'd48a'}+{tmp_path / 'd48b'}"]
   levels = plot_dose.read_levels(specs, FIELD)
-  dt_ms = EnvConfig().control_dt * 1e3
   assert [v for v, _, _ in levels] == [0, 24, 48]
-  np.testing.assert_allclose([x for _, x, _ in levels], [0, 24 * dt_ms, 48 * dt_ms])
+  # One control step is the paper's 240 Hz physics step (docs/science.md: 24 steps = 100 ms).
+  np.testing.assert_allclose([x for _, x, _ in levels], [0, 100.0, 200.0])
   pooled = levels[2][2]
   np.testing.assert_allclose(pooled.tactile, [0.79, 0.81, 0.83, 0.77])  # the last policies (s - 0.01)
   rows = plot_dose.table(levels, FIELD)
   d, lo, hi = science_table.welch(pooled.tactile, pooled.blind)
-  assert rows[-1].startswith(f"| 48 | {48 * dt_ms:g} |") and f"{d:+.3f} ({lo:+.3f}, {hi:+.3f})" in rows[-1]
+  assert rows[-1].startswith("| 48 | 200 |") and f"{d:+.3f} ({lo:+.3f}, {hi:+.3f})" in rows[-1]
   assert rows[-1].endswith(f"| {science_table.verdict(d, lo, hi)} |") and science_table.verdict(d, lo, hi) == "helps"
   out = tmp_path / "dose.png"
   assert plot_dose.main(["--field", FIELD, *specs, "--out", str(out)]) == 0

@@ -73,11 +73,26 @@ def test_a_folder_that_is_not_a_two_arm_cell_is_refused_in_one_line(tmp_path, ca
   _cell(one_arm, 3, 0, [0.9, 0.9, 0.9])
   with pytest.raises(science_table.ScienceError, match="not a two-arm cell"):
     science_table.read_cell(one_arm)
-  with pytest.raises(SystemExit, match="no final.json"):
+  with pytest.raises(SystemExit, match="no config.json"):
     science_table.main([str(tmp_path / "missing")])
+  no_final = str(tmp_path / "no_final")
+  _cell(no_final, 4, 2, [0.9, 0.9, 0.8, 0.8])
+  os.remove(os.path.join(no_final, "final.json"))
+  with pytest.raises(SystemExit, match="no final.json"):
+    science_table.main([no_final])
   two = str(tmp_path / "two")
   _cell(two, 4, 2, [0.96, 0.95, 0.97, 0.96])
   assert science_table.main([two]) == 0
+  with open(os.path.join(two, "final.json")) as f:
+    final = json.load(f)
+  for broken, why in ((dict(final, seeds=final["seeds"][:3]), "final.json has 3 seeds, config.json 4"),
+                      ({k: v for k, v in final.items() if k != "final_episodes"}, "final.json has no final_episodes"),
+                      (dict(final, seeds=[{"last": {}}] * 4), "lacks a seed's last-policy success_rate"),
+                      ([final], "not bench/train_seeds.py's summary")):
+    with open(os.path.join(two, "final.json"), "w") as f:
+      json.dump(broken, f)
+    with pytest.raises(SystemExit, match=why):
+      science_table.main([two])
   out = capsys.readouterr().out
   assert "0.950, 0.940 (mean 0.945)" in out and "**does not help**" in out
 

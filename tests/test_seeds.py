@@ -91,6 +91,12 @@ def test_multi_seed_run_logs_exports_resumes_and_scores_held_out(tmp_path):
     final = json.load(f)
   assert final["final_episodes"] == 6 and len(final["seeds"]) == 2
   assert all(s["episodes"] == 6 and s["last"]["episodes"] == 6 for s in final["seeds"])
+  # docs/contact_kicks.py replays a cell's held-out episodes from its base seed alone: the loop's
+  # held-out key must be evaluation.heldout_seed's (another key starts other episodes).
+  from mjx_capture.training import evaluation
+  pol = policy_lib.load_policy(os.path.join(full, "seed0", "policy_final"))
+  replay = evaluation.summarize(evaluation.evaluate_policy(pol, pol.env_cfg, 6, evaluation.heldout_seed(0))[0])
+  assert cfg.train.seed == 0 and replay["total"] == pytest.approx(final["seeds"][0]["last"]["total"], rel=1e-3)
   # bench/train_seeds.py's rows come from such a folder (train.csv and eval.csv with a seed column).
   from bench import train_seeds
   train_seeds.add_crossings(full, threshold=0.0)

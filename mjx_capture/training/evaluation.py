@@ -22,8 +22,15 @@ RECORDED_KEYS = ("total",) + rewards.TERMS + ("distance_m", "angle_rad", "touch"
 # A "clean" capture succeeds with its peak summed normal force below this (issue 15: gentle enough
 # for a real target's appendages); `no_contact_success_rate` asks for no contact at all.
 CLEAN_PEAK_TOUCH_N = 10.0
-# Evaluation keys never overlap the training key stream; held-out scoring uses twice the offset.
+# A run's three root keys: training PRNGKey(seed), selection seed + offset, held-out seed + twice
+# it. They differ for every seed, so a run never selects or scores on the episodes it trained on;
+# two runs could share episodes only if their base seeds differed by the offset or twice it.
 EVAL_SEED_OFFSET = 1_000_003
+
+
+def selection_seed(train_seed: int) -> int:
+  """The seed of the periodic evaluations that pick a run's best policy."""
+  return train_seed + EVAL_SEED_OFFSET
 
 
 def heldout_seed(train_seed: int) -> int:

@@ -27,7 +27,7 @@ from mjx_capture import policy
 from mjx_capture.config import SCHEDULING_FIELDS, RunConfig
 from mjx_capture.task.env import CaptureEnv
 from mjx_capture.training import checkpoint
-from mjx_capture.training.evaluation import EVAL_SEED_OFFSET, heldout_seed, summarize
+from mjx_capture.training.evaluation import heldout_seed, selection_seed, summarize
 from mjx_capture.training.logging import CsvLog, Progress, TensorBoard, fmt_time
 from mjx_capture.training.run_lock import RunLock
 from mjx_capture.training.trainer import Trainer
@@ -160,7 +160,7 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead)
   train_log.truncate_after(start_steps)
   eval_log.truncate_after(start_steps)
   tb = TensorBoard(logdir)
-  eval_key = jax.random.PRNGKey(tc.seed + EVAL_SEED_OFFSET)
+  eval_key = jax.random.PRNGKey(selection_seed(tc.seed))
   seed_col = (lambda i: {"seed": i}) if seeds > 1 else (lambda i: {})
   tag = (lambda i, name: f"seed{i}/{name}") if seeds > 1 else (lambda i, name: name)
 
