@@ -109,3 +109,10 @@ def test_ablation_prints_the_gpu_study_from_its_files(executed):
   left_out = re.search(r"left out of every test \(one arm only\): (.*)", text).group(1)
   assert left_out != "none"
   assert "no difference is detected" in text
+  # Programs of one cell from other base seeds (issue 16's confirmation) are other replicates:
+  # all of their seeds count, and the study's own table pools them by its rule.
+  assert not re.search(r"latency_confirm_b \(seed \d\) repeats", text)
+  assert not re.search(r"^gpu/(no_)?tactile \(seed \d\) repeats", text, re.M)  # one folder's own seeds
+  line = next(ln for ln in text.splitlines() if "latency_confirm_a + latency_confirm_b (pooled)" in ln
+              and "pre-registered rule" in ln)
+  assert "'does not help'" in line and "10+10 seeds" in line, line
