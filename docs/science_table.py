@@ -7,7 +7,8 @@ the difference of their means with its 95% Welch interval over seeds, and the ve
 
 A cell is a `bench/train_seeds.py --blind_touch_seeds=N` run folder (final.json, config.json);
 the last N seeds are the blind arm. Prints one markdown row per cell (then the gentleness of
-both arms' last policies), as docs/science.md's results table has them. With --pool the folders
+both arms' last policies, as means and per seed), as docs/science.md's results table and its
+secondary-outcome paragraphs have them. With --pool the folders
 are one cell trained as several programs (the confirmation stage's new seeds: more than one
 CPU program can hold): the same regime, budget and held-out episode count, each from its own
 base seed; their seeds are read as one set per arm. Each program scores both of its arms on one
@@ -170,6 +171,35 @@ def gentleness_row(cell: Cell) -> str:
   return f"| {cell.folder} | " + "; ".join(parts) + " |"
 
 
+# The secondary outcomes docs/science.md gives per seed (a mean over seeds hides the one violent
+# seed that carries it), in its order and words, with the digits it prints them to.
+def _share(x: float) -> str:
+  return f"{x:.3f}"
+
+
+def _force(x: float) -> str:  # 3 significant digits, thousands as "k" (29.5k, 413, 0.655)
+  return f"{x / 1e3:.3g}k" if abs(x) >= 1e3 else f"{x:.3g}" if abs(x) < 100 else f"{x:.0f}"
+
+
+PER_SEED = (("episodes_with_contact", "episodes touching", _share, ""),
+            ("clean_success_rate", "clean captures", _share, ""),
+            ("touch_impulse", "contact impulse", _force, " N s"),
+            ("peak_touch", "peak touch", _force, " N"),
+            ("target_dv", "the target's change of velocity", _share, " m/s"))
+
+
+def per_seed_line(cell: Cell) -> str:
+  """The cell's secondary outcomes, each seed's last policy, tactile seeds / blind seeds, as
+  docs/science.md's "Secondary outcomes of the ... cell" paragraphs have them."""
+  parts = []
+  for key, words, fmt, unit in PER_SEED:
+    if key in cell.gentle:
+      t, b = cell.gentle[key]
+      f = lambda xs: ", ".join(fmt(x) for x in xs)
+      parts.append(f"{words} {f(t)} / {f(b)}{unit}")
+  return f"{cell.folder} (per seed, tactile / blind): " + "; ".join(parts) + "."
+
+
 def main(argv=None) -> int:
   p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
   p.add_argument("cells", nargs="+", help="run folders of bench/train_seeds.py with a blind arm")
@@ -188,6 +218,9 @@ def main(argv=None) -> int:
   print("|---|---|")
   for c in cells:
     print(gentleness_row(c))
+  print()
+  for c in cells:
+    print(per_seed_line(c))
   return 0
 
 

@@ -138,3 +138,19 @@ def test_an_arm_of_one_seed_is_refused_in_one_line(tmp_path):
   _cell(tmp_path / "a", 3, 1, [0.9, 0.9, 0.8])
   with pytest.raises(SystemExit, match="science_table.py: the Welch interval needs at least 2 seeds"):
     science_table.main([str(tmp_path / "a")])
+
+
+def test_the_per_seed_secondary_outcomes_are_each_seeds_value_in_its_arm(tmp_path, capsys):
+  """The line docs/science.md's secondary-outcome paragraphs copy: every seed's own value, the
+  tactile seeds before the blind ones, in seed order, and only the metrics the run recorded."""
+  folder = str(tmp_path / "cell")
+  _cell(folder, 4, 2, [0.95, 0.96, 0.92, 0.93])
+  line = science_table.per_seed_line(science_table.read_cell(folder))
+  # clean_success_rate is success - 0.1 and touch_impulse 10 x the seed index (_cell)
+  assert "clean captures 0.850, 0.860 / 0.820, 0.830" in line
+  assert "contact impulse 0, 10 / 20, 30 N s" in line
+  assert "episodes touching" not in line and "peak touch" not in line  # not in this final.json
+  assert [science_table._force(x) for x in (0.6549, 41.48, 412.6, 2481.0, 41_530.0)] == \
+      ["0.655", "41.5", "413", "2.48k", "41.5k"]
+  assert science_table.main([folder]) == 0
+  assert line in capsys.readouterr().out
