@@ -510,14 +510,16 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
 
 def _with(base, values: Mapping[str, Any]):
   """`base` (a config dataclass) with `values` replaced; a nested section may be a mapping."""
+  fields = [f.name for f in dataclasses.fields(base)]
+  unknown = sorted(set(values) - set(fields))
+  if unknown:  # the user's typo, with the names that would have been accepted
+    raise ConfigError(f"{type(base).__name__} has no field {', '.join(map(repr, unknown))}; "
+                      f"its fields are {', '.join(fields)}")
   changes = {}
   for k, v in values.items():
     current = getattr(base, k, None)
     changes[k] = _with(current, v) if dataclasses.is_dataclass(current) and isinstance(v, Mapping) else v
-  try:
-    return dataclasses.replace(base, **changes)
-  except TypeError as e:  # an unknown field name
-    raise ConfigError(f"{type(base).__name__}: {e}") from None
+  return dataclasses.replace(base, **changes)
 
 
 def preset(name: str, **overrides: dict[str, Any]) -> RunConfig:

@@ -114,8 +114,11 @@ def test_every_config_field_is_a_documented_flag():
 def test_preset_overrides_nest_and_name_unknown_fields():
   cfg = preset("gpu", env={"randomization": {"target_lin_vel_max": 0.1}}, train={"seeds": 3})
   assert cfg.env.randomization.target_lin_vel_max == 0.1 and cfg.env.randomization.action_noise == 0.1
-  with pytest.raises(ConfigError, match="gammma"):
+  with pytest.raises(ConfigError, match="SACConfig has no field 'gammma'; its fields are .*gamma, n_step"):
     preset("gpu", agent={"gammma": 0.9})
+  # a nested section names its own class and fields, so a typo there is found as fast
+  with pytest.raises(ConfigError, match="RandomizationConfig has no field 'bias'; its fields are .*obs_target_pos_bias"):
+    preset("cpu", env={"randomization": {"bias": 0.02}})
   with pytest.raises(ConfigError, match="seeds .* runs on one device"):
     preset("gpu", train={"seeds": 2, "devices": 2, "num_envs": 256})
 
