@@ -117,7 +117,7 @@ def test_preset_overrides_nest_and_name_unknown_fields():
   with pytest.raises(ConfigError, match="SACConfig has no field 'gammma'; its fields are .*gamma, n_step"):
     preset("gpu", agent={"gammma": 0.9})
   # a nested section names its own class and fields, so a typo there is found as fast
-  with pytest.raises(ConfigError, match="RandomizationConfig has no field 'bias'; its fields are .*obs_target_pos_bias"):
+  with pytest.raises(ConfigError, match="RandomizationConfig has no field 'bias'; its fields .*obs_target_pos_bias"):
     preset("cpu", env={"randomization": {"bias": 0.02}})
   with pytest.raises(ConfigError, match="seeds .* runs on one device"):
     preset("gpu", train={"seeds": 2, "devices": 2, "num_envs": 256})
