@@ -171,8 +171,6 @@ def gentleness_row(cell: Cell) -> str:
   return f"| {cell.folder} | " + "; ".join(parts) + " |"
 
 
-# The secondary outcomes docs/science.md gives per seed (a mean over seeds hides the one violent
-# seed that carries it), in its order and words, with the digits it prints them to.
 def _share(x: float) -> str:
   return f"{x:.3f}"
 
@@ -181,6 +179,9 @@ def _force(x: float) -> str:  # 3 significant digits, thousands as "k" (29.5k, 4
   return f"{x / 1e3:.3g}k" if abs(x) >= 1e3 else f"{x:.3g}" if abs(x) < 100 else f"{x:.0f}"
 
 
+# The secondary outcomes docs/science.md gives per seed (a mean over seeds hides the one violent
+# seed that carries it), in its order and words, with the digits it prints them to; each is one
+# of GENTLENESS, the metrics read_cell keeps.
 PER_SEED = (("episodes_with_contact", "episodes touching", _share, ""),
             ("clean_success_rate", "clean captures", _share, ""),
             ("touch_impulse", "contact impulse", _force, " N s"),
@@ -194,9 +195,8 @@ def per_seed_line(cell: Cell) -> str:
   parts = []
   for key, words, fmt, unit in PER_SEED:
     if key in cell.gentle:
-      t, b = cell.gentle[key]
-      f = lambda xs: ", ".join(fmt(x) for x in xs)
-      parts.append(f"{words} {f(t)} / {f(b)}{unit}")
+      tactile, blind = (", ".join(map(fmt, arm)) for arm in cell.gentle[key])
+      parts.append(f"{words} {tactile} / {blind}{unit}")
   return f"{cell.folder} (per seed, tactile / blind): " + "; ".join(parts) + "."
 
 

@@ -284,14 +284,22 @@ class EnvConfig:
     return _from_dict(cls, d)
 
 
+def _check_fields(cls, names) -> None:
+  """Refuses names that are not fields of the config dataclass `cls` (a typo in a flag, an
+  override or a saved file), naming the ones it has."""
+  fields = [f.name for f in dataclasses.fields(cls)]
+  unknown = sorted(set(names) - set(fields))
+  if unknown:
+    raise ConfigError(f"{cls.__name__} has no field {', '.join(map(repr, unknown))}; "
+                      f"its fields are {', '.join(fields)}")
+
+
 def _from_dict(cls, d: Mapping[str, Any]):
   """Rebuilds a (nested) config dataclass from `dataclasses.asdict` output, e.g. read from JSON."""
   if not isinstance(d, Mapping):
     raise ConfigError(f"{cls.__name__} expects a mapping, got {type(d).__name__}")
+  _check_fields(cls, d)
   fields = {f.name: f for f in dataclasses.fields(cls)}
-  unknown = set(d) - set(fields)
-  if unknown:
-    raise ConfigError(f"unknown {cls.__name__} field(s): {', '.join(sorted(unknown))}")
   kwargs = {}
   for name, value in d.items():
     fdefault = fields[name].default
@@ -510,14 +518,10 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
 
 def _with(base, values: Mapping[str, Any]):
   """`base` (a config dataclass) with `values` replaced; a nested section may be a mapping."""
-  fields = [f.name for f in dataclasses.fields(base)]
-  unknown = sorted(set(values) - set(fields))
-  if unknown:  # the user's typo, with the names that would have been accepted
-    raise ConfigError(f"{type(base).__name__} has no field {', '.join(map(repr, unknown))}; "
-                      f"its fields are {', '.join(fields)}")
+  _check_fields(type(base), values)
   changes = {}
   for k, v in values.items():
-    current = getattr(base, k, None)
+    current = getattr(base, k)
     changes[k] = _with(current, v) if dataclasses.is_dataclass(current) and isinstance(v, Mapping) else v
   return dataclasses.replace(base, **changes)
 
