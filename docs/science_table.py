@@ -225,4 +225,10 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-  raise SystemExit(main())
+  try:
+    raise SystemExit(main())
+  except BrokenPipeError:
+    # A reader that stops early (`| head`) is not an error; Python's own exit would still try
+    # to flush into the closed pipe and print a traceback, so stdout goes to /dev/null first.
+    os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+    raise SystemExit(0) from None

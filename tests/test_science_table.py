@@ -4,6 +4,8 @@ Welch-Satterthwaite formula written out, and the split of a cell's seeds into it
 import dataclasses
 import json
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -154,3 +156,16 @@ def test_the_per_seed_secondary_outcomes_are_each_seeds_value_in_its_arm(tmp_pat
       ["0.655", "41.5", "413", "2.48k", "41.5k"]
   assert science_table.main([folder]) == 0
   assert line in capsys.readouterr().out
+
+
+def test_a_reader_that_stops_early_gets_no_traceback(tmp_path):
+  # `docs/science_table.py ... | head`: the reader closes the pipe before the table is written.
+  folder = str(tmp_path / "cell")
+  _cell(folder, 4, 2, [0.91, 0.92, 0.81, 0.82])
+  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+  proc = subprocess.Popen([sys.executable, os.path.join(root, "docs", "science_table.py"), folder],
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=root,
+                          env={**os.environ, "PYTHONPATH": root})
+  proc.stdout.close()  # the reader is gone before the first line (the script is still importing)
+  err = proc.stderr.read().decode()
+  assert proc.wait() == 0 and "Traceback" not in err, err
