@@ -179,4 +179,6 @@ def main(argv):
 
 
 if __name__ == "__main__":
-  app.run(main)
+  from mjx_capture import cli
+  with cli.reader_may_stop_early():
+    app.run(main)

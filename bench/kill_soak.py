@@ -160,4 +160,6 @@ def main(_):
 
 if __name__ == "__main__":
   _define_flags()
-  app.run(main)
+  from mjx_capture import cli
+  with cli.reader_may_stop_early():
+    app.run(main)

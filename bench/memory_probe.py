@@ -51,4 +51,6 @@ def main(_):
 if __name__ == "__main__":
   flags.DEFINE_integer("num_envs", 512, "Envs of the probed trainer.")
   flags.DEFINE_string("out", common.RESULTS, "CSV to append rows to ('' = none).")
-  app.run(main)
+  from mjx_capture import cli
+  with cli.reader_may_stop_early():
+    app.run(main)

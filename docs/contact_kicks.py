@@ -89,4 +89,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-  raise SystemExit(main())
+  from mjx_capture import cli
+  with cli.reader_may_stop_early():
+    raise SystemExit(main())

@@ -53,4 +53,6 @@ def main():
 
 
 if __name__ == "__main__":
-  main()
+  from mjx_capture import cli
+  with cli.reader_may_stop_early():
+    main()

@@ -163,4 +163,6 @@ def finish(fig, axes, ylabel: str, out: str, suptitle: str = "", **legend):
 
 
 if __name__ == "__main__":
-  main()
+  from mjx_capture import cli
+  with cli.reader_may_stop_early():
+    main()

@@ -225,10 +225,7 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-  try:
+  from mjx_capture import cli
+
+  with cli.reader_may_stop_early():
     raise SystemExit(main())
-  except BrokenPipeError:
-    # A reader that stops early (`| head`) is not an error; Python's own exit would still try
-    # to flush into the closed pipe and print a traceback, so stdout goes to /dev/null first.
-    os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
-    raise SystemExit(0) from None

@@ -46,11 +46,22 @@ def xla_workarounds() -> None:
     os.environ["XLA_FLAGS"] = (flags_now + " " + _JAX010_CPU_FLAG).strip()
 
 
+def _reader_gone() -> None:
+  os.dup2(os.open(os.devnull, os.O_WRONLY), 1)  # later writes and the shutdown's flush succeed
+
+
+def _flush_stdout() -> None:
+  try:
+    sys.stdout.flush()
+  except BrokenPipeError:
+    _reader_gone()
+
+
 def fail(msg: str, prog: str, end_at_once: bool = False) -> None:
   """The one-line error and exit 2; `end_at_once` skips the interpreter's shutdown (guarded)."""
   print(f"{prog}: error: {msg}", file=sys.stderr)
+  _flush_stdout()  # now: a closed pipe at the shutdown's flush would turn exit 2 into 120
   if end_at_once:
-    sys.stdout.flush()
     sys.stderr.flush()
     os._exit(EXIT_USAGE)
   sys.exit(EXIT_USAGE)
@@ -77,8 +88,9 @@ def parse(argv: list[str], prog: str, doc: str = "") -> list[str]:
   if any(a in HELP_FLAGS for a in argv[1:]):
     ours = [m for m in flags.FLAGS.flags_by_module_dict() if "mjx_capture" in m or m in ("__main__", prog)]
     text = "\n".join(flags.FLAGS.module_help(m) for m in ours)
-    print(f"{doc.strip()}\n\nflags:\n{text}".lstrip())
-    sys.exit(0)
+    with reader_may_stop_early():
+      print(f"{doc.strip()}\n\nflags:\n{text}".lstrip())
+      sys.exit(0)
   try:
     rest = flags.FLAGS(argv)
   except flags.Error as e:
@@ -86,6 +98,24 @@ def parse(argv: list[str], prog: str, doc: str = "") -> list[str]:
   if len(rest) > 1:
     fail(f"unexpected argument(s): {' '.join(rest[1:])} (flags are written --name=value)", prog)
   return rest
+
+
+@contextlib.contextmanager
+def reader_may_stop_early():
+  """A reader that closes our stdout early (`... | head`) is not an error: no traceback, and
+  exit 0 if the write failed in the body. What is still buffered is flushed here, not in the
+  interpreter's shutdown, where a closed pipe prints "Exception ignored" and exits 120. Every
+  entry point runs inside this."""
+  try:
+    yield
+  except BrokenPipeError:
+    _reader_gone()
+    sys.exit(0)
+  except SystemExit:
+    _flush_stdout()
+    raise
+  else:
+    _flush_stdout()
 
 
 def guarded(main: Callable[[], int], prog: str, expected: tuple[type, ...], end_at_once: bool = False) -> None:
@@ -97,7 +127,8 @@ def guarded(main: Callable[[], int], prog: str, expected: tuple[type, ...], end_
   stderr block under the one line. The kernel still releases the run folder's lock.
   """
   try:
-    sys.exit(main())
+    with reader_may_stop_early():  # before `expected`: BrokenPipeError is an OSError
+      sys.exit(main())
   except (ConfigError,) + expected as e:
     fail(str(e), prog, end_at_once)
   except KeyboardInterrupt:

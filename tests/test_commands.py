@@ -106,3 +106,59 @@ def test_compile_flags_bench_refuses_bad_arguments_in_one_line(args, words):
   r = subprocess.run([sys.executable, script, *args], capture_output=True, text=True, timeout=120)
   assert r.returncode != 0 and words in r.stderr and "Traceback" not in r.stderr
   assert len(r.stderr.strip().splitlines()) == 1
+
+
+def _closed_reader(args, buffered=True):
+  """Runs args with a stdout pipe the reader closes before the first line (`... | head -0`)."""
+  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+  env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+  env.update(PYTHONPATH=root, **({} if buffered else {"PYTHONUNBUFFERED": "1"}))
+  proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=root, env=env)
+  proc.stdout.close()
+  err = proc.stderr.read().decode()
+  return proc.wait(timeout=120), err
+
+
+def test_a_reader_that_stops_early_is_not_an_error():
+  # guarded() turns OSError into a one-line error for eval.py; a closed stdout pipe is a
+  # BrokenPipeError (an OSError) and must end quietly with 0 instead, long or short output.
+  for lines in (1, 100_000):  # short: it fails in the last flush; long: in a print
+    for buffered in (True, False):
+      code = ("from mjx_capture import cli\n"
+              f"def main():\n  for i in range({lines}): print('row', i)\n  return 0\n"
+              "cli.guarded(main, 'prog', (OSError,))")
+      rc, err = _closed_reader([sys.executable, "-c", code], buffered)
+      assert rc == 0 and err == "", (lines, buffered, rc, err)
+  rc, err = _closed_reader([sys.executable, "eval.py", "--help"])
+  assert rc == 0 and "Traceback" not in err and "Exception ignored" not in err, err
+
+
+@pytest.mark.parametrize("end_at_once", [False, True])
+def test_an_error_still_exits_2_when_the_reader_is_gone(end_at_once):
+  # The row waits in stdout's buffer while the error happens; its flush meets the closed pipe.
+  code = ("from mjx_capture import cli\n"
+          "def main():\n  print('row')\n  raise ValueError('bad value')\n"
+          f"cli.guarded(main, 'prog', (ValueError,), end_at_once={end_at_once})")
+  rc, err = _closed_reader([sys.executable, "-c", code])
+  assert rc == 2 and err.strip() == "prog: error: bad value", err
+
+
+def test_every_script_runs_inside_the_closed_reader_guard():
+  """Each `if __name__ == "__main__":` block of bench/ and docs/ runs inside
+  cli.reader_may_stop_early(), so `script | head` never prints a traceback."""
+  import ast
+  import glob
+
+  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+  scripts = sorted(glob.glob(os.path.join(root, "bench", "*.py")) + glob.glob(os.path.join(root, "docs", "*.py")))
+  missing = []
+  for path in scripts:
+    tree = ast.parse(open(path).read())
+    blocks = [n for n in tree.body if isinstance(n, ast.If) and "__main__" in ast.unparse(n.test)]
+    if not blocks:
+      continue
+    withs = [w for n in blocks for w in ast.walk(n) if isinstance(w, ast.With)
+             and any("reader_may_stop_early" in ast.unparse(i.context_expr) for i in w.items)]
+    if not withs or not any(isinstance(c, ast.Expr | ast.Raise) for c in withs[0].body):
+      missing.append(os.path.relpath(path, root))
+  assert len(scripts) > 10 and not missing, missing
