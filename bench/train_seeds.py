@@ -163,8 +163,11 @@ def main(_):
     raise SystemExit(f"train_seeds.py: {e}") from None
   print(f"{FLAGS.seeds} seeds x {cfg.train.num_envs} envs, tactile={FLAGS.tactile}, "
         f"batch {cfg.agent.batch_size}, device {common.device_name()}", flush=True)
-  loop.train(cfg, FLAGS.out, resume=FLAGS.resume,
-             provenance={"command": common.command_line(), "device": common.device_name()})
+  try:
+    loop.train(cfg, FLAGS.out, resume=FLAGS.resume,
+               provenance={"command": common.command_line(), "device": common.device_name()})
+  except loop.RunError as e:  # a run to --resume, a finished one, a full disk: one line, as train.py
+    raise SystemExit(f"train_seeds.py: {e}") from None
   final = add_crossings(FLAGS.out, FLAGS.threshold)
   print(f"held-out {FLAGS.final_episodes}-episode success per seed, best (last): " + " ".join(
       f"{s['success_rate']:.3f} [{s['success_ci95'][0]:.3f}, {s['success_ci95'][1]:.3f}] "

@@ -15,6 +15,7 @@ import dataclasses
 import inspect
 import io
 import os
+import select
 import sys
 import typing
 from typing import Any, Callable
@@ -46,15 +47,34 @@ def xla_workarounds() -> None:
     os.environ["XLA_FLAGS"] = (flags_now + " " + _JAX010_CPU_FLAG).strip()
 
 
-def _reader_gone() -> None:
-  os.dup2(os.open(os.devnull, os.O_WRONLY), 1)  # later writes and the shutdown's flush succeed
+def _stdout_reader_gone() -> bool:
+  """Whether stdout is a pipe whose reader has closed it (poll reports an error on it), so that a
+  BrokenPipeError from another pipe or socket stays the error it is."""
+  try:
+    fd = sys.stdout.fileno()
+    poller = select.poll()
+  except (AttributeError, ValueError, OSError):  # no stdout (`>&-`), a closed or a fake one
+    return False
+  poller.register(fd, select.POLLOUT)
+  return any(ev & select.POLLERR for _, ev in poller.poll(0))
+
+
+def _silence_stdout() -> None:
+  """Points stdout's descriptor at /dev/null: later writes and the shutdown's flush succeed."""
+  devnull = os.open(os.devnull, os.O_WRONLY)
+  os.dup2(devnull, sys.stdout.fileno())
+  os.close(devnull)
 
 
 def _flush_stdout() -> None:
+  if sys.stdout is None:  # started with stdout closed: print() writes nowhere, nothing to flush
+    return
   try:
     sys.stdout.flush()
   except BrokenPipeError:
-    _reader_gone()
+    _silence_stdout()
+  except ValueError:  # already closed
+    pass
 
 
 def fail(msg: str, prog: str, end_at_once: bool = False) -> None:
@@ -101,17 +121,24 @@ def parse(argv: list[str], prog: str, doc: str = "") -> list[str]:
 
 
 @contextlib.contextmanager
-def reader_may_stop_early():
+def reader_may_stop_early(end_at_once: bool = False):
   """A reader that closes our stdout early (`... | head`) is not an error: no traceback, and
-  exit 0 if the write failed in the body. What is still buffered is flushed here, not in the
-  interpreter's shutdown, where a closed pipe prints "Exception ignored" and exits 120. Every
-  entry point runs inside this."""
+  exit 0 if a write to it failed in the body (`end_at_once`: without the interpreter's
+  shutdown, as in guarded). Whatever ends the body, what is still buffered is flushed here, not
+  in the shutdown, where a closed pipe prints "Exception ignored" and exits 120. Every entry
+  point runs inside this. A training run's progress lines are written inside its loop, which
+  reports the closed pipe as an unfinished run (exit 2, with its checkpoint to resume from)."""
   try:
     yield
   except BrokenPipeError:
-    _reader_gone()
+    if not _stdout_reader_gone():
+      raise
+    _silence_stdout()
+    if end_at_once:
+      sys.stderr.flush()
+      os._exit(0)
     sys.exit(0)
-  except SystemExit:
+  except BaseException:
     _flush_stdout()
     raise
   else:
@@ -127,12 +154,13 @@ def guarded(main: Callable[[], int], prog: str, expected: tuple[type, ...], end_
   stderr block under the one line. The kernel still releases the run folder's lock.
   """
   try:
-    with reader_may_stop_early():  # before `expected`: BrokenPipeError is an OSError
+    with reader_may_stop_early(end_at_once):  # before `expected`: BrokenPipeError is an OSError
       sys.exit(main())
   except (ConfigError,) + expected as e:
     fail(str(e), prog, end_at_once)
   except KeyboardInterrupt:
     print(f"{prog}: interrupted", file=sys.stderr)
+    _flush_stdout()
     sys.exit(130)
 
 

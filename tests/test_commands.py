@@ -108,15 +108,26 @@ def test_compile_flags_bench_refuses_bad_arguments_in_one_line(args, words):
   assert len(r.stderr.strip().splitlines()) == 1
 
 
-def _closed_reader(args, buffered=True):
-  """Runs args with a stdout pipe the reader closes before the first line (`... | head -0`)."""
-  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _closed_reader(args, buffered=True, no_stdout=False):
+  """Runs args with a stdout pipe the reader closes before the first line (`... | head -0`);
+  `no_stdout`: started with stdout closed instead (`... >&-`)."""
   env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
-  env.update(PYTHONPATH=root, **({} if buffered else {"PYTHONUNBUFFERED": "1"}))
-  proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=root, env=env)
+  env.update(PYTHONPATH=ROOT, **({} if buffered else {"PYTHONUNBUFFERED": "1"}))
+  proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT, env=env,
+                          preexec_fn=(lambda: os.close(1)) if no_stdout else None)
   proc.stdout.close()
   err = proc.stderr.read().decode()
   return proc.wait(timeout=120), err
+
+
+def _guarded(body, expected="(OSError,)", **kw):
+  """`cli.guarded` over a main whose body is `body` (lines of Python, indented by the caller)."""
+  return ("import os, socket, sys\nfrom mjx_capture import cli\n"
+          f"def main():\n{body}\n"
+          f"cli.guarded(main, 'prog', {expected}, **{kw!r})")
 
 
 def test_a_reader_that_stops_early_is_not_an_error():
@@ -124,11 +135,12 @@ def test_a_reader_that_stops_early_is_not_an_error():
   # BrokenPipeError (an OSError) and must end quietly with 0 instead, long or short output.
   for lines in (1, 100_000):  # short: it fails in the last flush; long: in a print
     for buffered in (True, False):
-      code = ("from mjx_capture import cli\n"
-              f"def main():\n  for i in range({lines}): print('row', i)\n  return 0\n"
-              "cli.guarded(main, 'prog', (OSError,))")
-      rc, err = _closed_reader([sys.executable, "-c", code], buffered)
-      assert rc == 0 and err == "", (lines, buffered, rc, err)
+      for end_at_once in (False, True):
+        code = _guarded(f"  for i in range({lines}): print('row', i)\n  return 0", end_at_once=end_at_once)
+        rc, err = _closed_reader([sys.executable, "-c", code], buffered)
+        assert rc == 0 and err == "", (lines, buffered, end_at_once, rc, err)
+  rc, err = _closed_reader([sys.executable, "-c", _guarded("  print('row')\n  return 0")], no_stdout=True)
+  assert rc == 0 and err == "", err  # `>&-`: no stdout at all
   rc, err = _closed_reader([sys.executable, "eval.py", "--help"])
   assert rc == 0 and "Traceback" not in err and "Exception ignored" not in err, err
 
@@ -136,29 +148,50 @@ def test_a_reader_that_stops_early_is_not_an_error():
 @pytest.mark.parametrize("end_at_once", [False, True])
 def test_an_error_still_exits_2_when_the_reader_is_gone(end_at_once):
   # The row waits in stdout's buffer while the error happens; its flush meets the closed pipe.
-  code = ("from mjx_capture import cli\n"
-          "def main():\n  print('row')\n  raise ValueError('bad value')\n"
-          f"cli.guarded(main, 'prog', (ValueError,), end_at_once={end_at_once})")
+  code = _guarded("  print('row')\n  raise ValueError('bad value')", "(ValueError,)", end_at_once=end_at_once)
   rc, err = _closed_reader([sys.executable, "-c", code])
   assert rc == 2 and err.strip() == "prog: error: bad value", err
 
 
+def test_other_endings_keep_their_exit_codes_when_the_reader_is_gone():
+  rc, err = _closed_reader([sys.executable, "-c", _guarded("  print('row')\n  raise KeyboardInterrupt")])
+  assert rc == 130 and err.strip() == "prog: interrupted", err
+  rc, err = _closed_reader([sys.executable, "-c", _guarded("  print('row')\n  raise LookupError('a bug')")])
+  assert rc == 1 and "LookupError: a bug" in err and "Exception ignored" not in err, err
+
+
+def test_a_broken_pipe_that_is_not_stdout_stays_an_error():
+  # A closed socket's BrokenPipeError is the program's own error: stdout is open and read.
+  code = _guarded("  a, b = socket.socketpair()\n  b.close()\n  print('row')\n"
+                  "  while True: a.send(b'x' * 65536)")
+  r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT,
+                     env={**os.environ, "PYTHONPATH": ROOT})
+  assert r.returncode == 2 and r.stdout == "row\n" and "prog: error: [Errno 32] Broken pipe" in r.stderr, r.stderr
+
+
 def test_every_script_runs_inside_the_closed_reader_guard():
-  """Each `if __name__ == "__main__":` block of bench/ and docs/ runs inside
-  cli.reader_may_stop_early(), so `script | head` never prints a traceback."""
+  """Each `if __name__ == "__main__":` block (bench/, docs/, mjx_capture/, train.py, eval.py) runs
+  inside cli.reader_may_stop_early(), itself or through a command's cli.guarded, so
+  `script | head` never prints a traceback."""
   import ast
   import glob
 
-  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-  scripts = sorted(glob.glob(os.path.join(root, "bench", "*.py")) + glob.glob(os.path.join(root, "docs", "*.py")))
-  missing = []
+  scripts = sorted([*glob.glob(os.path.join(ROOT, "*.py")),
+                    *(p for d in ("bench", "docs", "mjx_capture")
+                      for p in glob.glob(os.path.join(ROOT, d, "**", "*.py"), recursive=True))])
+  missing, found = [], 0
   for path in scripts:
-    tree = ast.parse(open(path).read())
+    source = open(path).read()
+    tree = ast.parse(source)
     blocks = [n for n in tree.body if isinstance(n, ast.If) and "__main__" in ast.unparse(n.test)]
     if not blocks:
       continue
+    found += 1
     withs = [w for n in blocks for w in ast.walk(n) if isinstance(w, ast.With)
              and any("reader_may_stop_early" in ast.unparse(i.context_expr) for i in w.items)]
-    if not withs or not any(isinstance(c, ast.Expr | ast.Raise) for c in withs[0].body):
-      missing.append(os.path.relpath(path, root))
-  assert len(scripts) > 10 and not missing, missing
+    runs_a_command = ast.unparse(blocks[0].body[-1]) == "run()" and (
+        "cli.guarded(" in source or "from mjx_capture.commands." in source)  # guarded inside
+    if not runs_a_command and (not withs or not any(isinstance(c, ast.Expr | ast.Raise | ast.For)
+                                                    for c in withs[0].body)):
+      missing.append(os.path.relpath(path, ROOT))
+  assert found > 20 and not missing, missing

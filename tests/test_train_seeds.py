@@ -1,8 +1,11 @@
 """bench/train_seeds.py's results.csv rows: computed from a run's final.json, they match the rows
-committed for the GPU runs (written by hand before the script wrote them itself)."""
+committed for the GPU runs (written by hand before the script wrote them itself); its errors
+are one line."""
 
 import csv
 import os
+import subprocess
+import sys
 
 import pytest
 
@@ -62,3 +65,14 @@ def test_env_set_builds_nested_env_overrides_that_the_preset_takes():
   assert cfg.env.randomization.obs_target_pos_bias == 0.02 and not cfg.env.randomization.observe_target_velocity
   untouched = preset("gpu").env.randomization.obs_target_pos_noise
   assert cfg.env.episode_length == 400 and cfg.env.randomization.obs_target_pos_noise == untouched
+
+
+def test_a_run_error_is_one_line_not_a_traceback(tmp_path):
+  # loop.train's RunError (here --resume of a folder with no checkpoint) ends train_seeds.py as
+  # it ends train.py: one line naming the problem, before any training.
+  r = subprocess.run([sys.executable, os.path.join(ROOT, "bench", "train_seeds.py"), "--preset=cpu",
+                      "--tactile=true", "--seeds=1", "--resume", f"--out={tmp_path / 'run'}"],
+                     capture_output=True, text=True, timeout=300, cwd=ROOT, env={**os.environ, "PYTHONPATH": ROOT})
+  assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr[-2000:]
+  last = r.stderr.strip().splitlines()[-1]
+  assert last == f"train_seeds.py: --resume: no checkpoint in {tmp_path / 'run' / 'checkpoints'}", last

@@ -116,7 +116,10 @@ def build(obs_mode: str, tactile: bool, touch_per_link: bool = False, *, gripper
 
 
 if __name__ == "__main__":
-  for mode in ("paper", "rot6d"):
-    print(f"obs_mode={mode!r}, tactile=True ({size(mode, True)} values; {size(mode, False)} without touch)")
-    print(describe(mode, True), end="\n\n")
-  print(f"touch_per_link=true: touch is {size('paper', True, True) - size('paper', False)} values")
+  from mjx_capture import cli
+
+  with cli.reader_may_stop_early():
+    for mode in ("paper", "rot6d"):
+      print(f"obs_mode={mode!r}, tactile=True ({size(mode, True)} values; {size(mode, False)} without touch)")
+      print(describe(mode, True), end="\n\n")
+    print(f"touch_per_link=true: touch is {size('paper', True, True) - size('paper', False)} values")
