@@ -13,6 +13,7 @@ from mjx_capture.config import (
   EnvConfig,
   RandomizationConfig,
   RewardConfig,
+  RunConfig,
   TrainConfig,
   preset,
 )
@@ -126,6 +127,8 @@ def test_preset_overrides_nest_and_name_unknown_fields():
 @pytest.mark.parametrize("name, changed", [
     ("gpu_horizon", {"gamma": 0.995, "n_step": 3, "network_precision": "default"}),
     ("gpu_nstep", {"n_step": 3, "network_precision": "default"}),
+    ("gpu_demo", {"gamma": 0.995, "n_step": 3, "network_precision": "default", "buffer_size": 10_000_000,
+                  "warmup": "scripted", "warmup_noise": 0.5, "learning_starts": 256_000}),
 ])
 def test_gpu_variants_change_only_their_documented_learner_fields(name, changed):
   # The task stays the task (issue 15): a variant of the `gpu` preset may change the learner only.
@@ -134,6 +137,19 @@ def test_gpu_variants_change_only_their_documented_learner_fields(name, changed)
   diff = {f.name: getattr(cfg.agent, f.name) for f in dataclasses.fields(cfg.agent)
           if getattr(cfg.agent, f.name) != getattr(base.agent, f.name)}
   assert diff == changed
+
+
+def test_gpu_demo_is_the_configuration_of_its_committed_run():
+  # The preset is what session 28 ran as `gpu_horizon` plus flags (results/gpu_session28):
+  # its learner and task are the run's, field by field (the run's schedule was its own).
+  import os
+
+  path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                      "results", "gpu_session28", "keep_both", "config.json")
+  with open(path) as f:
+    ran = RunConfig.from_dict(json.load(f)).to_dict()
+  cfg = preset("gpu_demo", env={"tactile": True}).to_dict()  # the run was tactile (blind seeds in train)
+  assert cfg["agent"] == ran["agent"] and cfg["env"] == ran["env"]
 
 
 def test_scheduling_fields_name_train_fields_that_resume_and_pool_may_change():
