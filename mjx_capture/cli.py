@@ -139,7 +139,10 @@ def reader_may_stop_early(end_at_once: bool = False):
       os._exit(0)
     sys.exit(0)
   except BaseException:
-    _flush_stdout()
+    try:
+      _flush_stdout()
+    except OSError:  # e.g. a full disk behind `> file`: the original error is the one to show
+      pass
     raise
   else:
     _flush_stdout()

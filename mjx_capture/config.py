@@ -489,15 +489,15 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # `gpu_horizon` keeping demonstrations (issue 15, session 28; docs/results.md "The whole-run
     # replay and the scripted warm-up on the GPU"): what the `cpu` preset learned in sessions 13-14.
     # The scripted controller (noise 0.5) acts for the first 256k transitions (two episodes per
-    # env), and a replay of 10M per seed holds a run of up to 10M steps, so nothing it learned
-    # from is overwritten. On one H100, 6 seeds of 330 s (6.1M steps): 0.958-0.988 on 2000
-    # held-out episodes (tactile mean 0.980) and a periodic 0.95 at 70-165 s, against 0.950-0.978
+    # env), and a replay of 10M per seed holds the whole run (10M steps; `gpu` trains 50M), so
+    # nothing it learned from is overwritten. On one H100, 6 seeds of 330 s (6.1M steps): 0.958-0.988 on 2000
+    # held-out episodes (tactile mean 0.9795) and a periodic 0.95 at 70-165 s, against 0.950-0.978
     # and 263-309 s for `gpu_horizon`; but clean captures 0.88-0.92 (contact in 8-12% of
     # episodes) against 0.95-0.97. 10M transitions per seed need about 4 GB of device memory each.
     "gpu_demo": {"agent": {**_GPU["agent"], "gamma": 0.995, "n_step": 3, "network_precision": "default",
                            "buffer_size": 10_000_000, "warmup": "scripted", "warmup_noise": 0.5,
                            "learning_starts": 256_000},
-                 "train": _GPU["train"]},
+                 "train": {**_GPU["train"], "total_steps": 10_000_000}},
     # `gpu_horizon` without its gamma (0.99 again: 3-step returns and TF32 networks only; issue 15,
     # session 9, bench/RESULTS.md "Which part breaks spin"): on one H200, 3 seeds reach a periodic
     # 0.95 at 161-179 s (2.0-2.6M steps) and 0.945-0.962 held-out in 235 s, and its policies keep

@@ -191,7 +191,8 @@ def test_every_script_runs_inside_the_closed_reader_guard():
              and any("reader_may_stop_early" in ast.unparse(i.context_expr) for i in w.items)]
     runs_a_command = ast.unparse(blocks[0].body[-1]) == "run()" and (
         "cli.guarded(" in source or "from mjx_capture.commands." in source)  # guarded inside
-    if not runs_a_command and (not withs or not any(isinstance(c, ast.Expr | ast.Raise | ast.For)
-                                                    for c in withs[0].body)):
+    last = blocks[0].body[-1]  # what runs the program: it must be the guard itself
+    if not runs_a_command and not (withs and last is withs[0] and any(
+        isinstance(c, ast.Expr | ast.Raise | ast.For) for c in last.body)):
       missing.append(os.path.relpath(path, ROOT))
   assert found > 20 and not missing, missing

@@ -124,19 +124,24 @@ def test_preset_overrides_nest_and_name_unknown_fields():
     preset("gpu", train={"seeds": 2, "devices": 2, "num_envs": 256})
 
 
-@pytest.mark.parametrize("name, changed", [
-    ("gpu_horizon", {"gamma": 0.995, "n_step": 3, "network_precision": "default"}),
-    ("gpu_nstep", {"n_step": 3, "network_precision": "default"}),
+@pytest.mark.parametrize("name, changed, train_changed", [
+    ("gpu_horizon", {"gamma": 0.995, "n_step": 3, "network_precision": "default"}, {}),
+    ("gpu_nstep", {"n_step": 3, "network_precision": "default"}, {}),
     ("gpu_demo", {"gamma": 0.995, "n_step": 3, "network_precision": "default", "buffer_size": 10_000_000,
-                  "warmup": "scripted", "warmup_noise": 0.5, "learning_starts": 256_000}),
+                  "warmup": "scripted", "warmup_noise": 0.5, "learning_starts": 256_000},
+     {"total_steps": 10_000_000}),  # a run the replay holds whole
 ])
-def test_gpu_variants_change_only_their_documented_learner_fields(name, changed):
-  # The task stays the task (issue 15): a variant of the `gpu` preset may change the learner only.
+def test_gpu_variants_change_only_their_documented_learner_fields(name, changed, train_changed):
+  # The task stays the task (issue 15): a variant of the `gpu` preset may change the learner and
+  # its schedule only.
   base, cfg = preset("gpu"), preset(name)
-  assert cfg.env == base.env and cfg.train == base.train
+  assert cfg.env == base.env
+  assert {f.name: getattr(cfg.train, f.name) for f in dataclasses.fields(cfg.train)
+          if getattr(cfg.train, f.name) != getattr(base.train, f.name)} == train_changed
   diff = {f.name: getattr(cfg.agent, f.name) for f in dataclasses.fields(cfg.agent)
           if getattr(cfg.agent, f.name) != getattr(base.agent, f.name)}
   assert diff == changed
+  assert cfg.agent.buffer_size >= cfg.train.total_steps or name != "gpu_demo"
 
 
 def test_gpu_demo_is_the_configuration_of_its_committed_run():
