@@ -163,13 +163,10 @@ def main(_):
     raise SystemExit(f"train_seeds.py: {e}") from None
   print(f"{FLAGS.seeds} seeds x {cfg.train.num_envs} envs, tactile={FLAGS.tactile}, "
         f"batch {cfg.agent.batch_size}, device {common.device_name()}", flush=True)
-  from mjx_capture.policy import CheckpointError
-  from mjx_capture.training.run_lock import FolderInUse
-
   try:
     loop.train(cfg, FLAGS.out, resume=FLAGS.resume,
                provenance={"command": common.command_line(), "device": common.device_name()})
-  except (loop.RunError, CheckpointError, MemoryError, FolderInUse) as e:  # train.py's refusals: one line
+  except loop.REFUSALS as e:  # train.py's refusals: one line
     raise SystemExit(f"train_seeds.py: {e}") from None
   final = add_crossings(FLAGS.out, FLAGS.threshold)
   print(f"held-out {FLAGS.final_episodes}-episode success per seed, best (last): " + " ".join(

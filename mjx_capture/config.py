@@ -464,6 +464,8 @@ _GPU: dict[str, dict[str, Any]] = {
               "utd": 1 / 16, "learning_starts": 10_000},
     "train": {"num_envs": 256, "total_steps": 50_000_000, "iters_per_chunk": 50,
               "eval_every": 500_000, "eval_episodes": 256, "checkpoint_every": 5_000_000}}
+# `gpu` looking further ahead (the `gpu_horizon` preset, documented there); `gpu_demo` builds on it.
+_GPU_HORIZON_AGENT: dict[str, Any] = {**_GPU["agent"], "gamma": 0.995, "n_step": 3, "network_precision": "default"}
 
 # Named presets. Each documents where its numbers come from.
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
@@ -484,8 +486,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # 2000 held-out episodes against the `gpu` preset's 0.89-0.95. TF32 only in the networks
     # (the physics keeps the process's precision): 3 seeds at 90k env steps/s on an H100,
     # learning as the fp32 networks did at the same steps.
-    "gpu_horizon": {"agent": {**_GPU["agent"], "gamma": 0.995, "n_step": 3, "network_precision": "default"},
-                    "train": _GPU["train"]},
+    "gpu_horizon": {"agent": _GPU_HORIZON_AGENT, "train": _GPU["train"]},
     # `gpu_horizon` keeping demonstrations (issue 15, session 28; docs/results.md "The whole-run
     # replay and the scripted warm-up on the GPU"): what the `cpu` preset learned in sessions 13-14.
     # The scripted controller (noise 0.5) acts for the first 256k transitions (two episodes per
@@ -494,9 +495,8 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # held-out episodes (tactile mean 0.9795) and a periodic 0.95 at 70-165 s, against 0.950-0.978
     # and 263-309 s for `gpu_horizon`; but clean captures 0.88-0.92 (contact in 8-12% of
     # episodes) against 0.95-0.97. 10M transitions per seed need about 4 GB of device memory each.
-    "gpu_demo": {"agent": {**_GPU["agent"], "gamma": 0.995, "n_step": 3, "network_precision": "default",
-                           "buffer_size": 10_000_000, "warmup": "scripted", "warmup_noise": 0.5,
-                           "learning_starts": 256_000},
+    "gpu_demo": {"agent": {**_GPU_HORIZON_AGENT, "buffer_size": 10_000_000, "warmup": "scripted",
+                           "warmup_noise": 0.5, "learning_starts": 256_000},
                  "train": {**_GPU["train"], "total_steps": 10_000_000}},
     # `gpu_horizon` without its gamma (0.99 again: 3-step returns and TF32 networks only; issue 15,
     # session 9, bench/RESULTS.md "Which part breaks spin"): on one H200, 3 seeds reach a periodic

@@ -89,9 +89,7 @@ def build_config(logdir: str):
 
 def main() -> int:
   from mjx_capture import compile_cache
-  from mjx_capture.policy import CheckpointError
   from mjx_capture.training import loop
-  from mjx_capture.training.run_lock import FolderInUse
 
   compile_cache.enable(FLAGS.compile_cache)
   if FLAGS.distributed:
@@ -102,7 +100,7 @@ def main() -> int:
   cfg = build_config(logdir)
   try:
     loop.train(cfg, logdir, resume=FLAGS.resume, progress=FLAGS.progress, compile_ahead=FLAGS.compile_ahead)
-  except (loop.RunError, CheckpointError, MemoryError, FolderInUse) as e:
+  except loop.REFUSALS as e:
     raise Refused(str(e)) from None
   return 0
 

@@ -29,7 +29,7 @@ from mjx_capture.task.env import CaptureEnv
 from mjx_capture.training import checkpoint
 from mjx_capture.training.evaluation import heldout_seed, selection_seed, summarize
 from mjx_capture.training.logging import CsvLog, Progress, TensorBoard, fmt_time
-from mjx_capture.training.run_lock import RunLock
+from mjx_capture.training.run_lock import FolderInUse, RunLock
 from mjx_capture.training.trainer import Trainer
 
 # Train fields that may change between a run and its resumption: the budget, the evaluations and
@@ -39,6 +39,10 @@ RESUMABLE_CHANGES = SCHEDULING_FIELDS | {"total_steps", "eval_every", "eval_epis
 
 class RunError(RuntimeError):
   """A run cannot start or continue (reported as one line by train.py)."""
+
+
+# What train() refuses with, each a one-line message for its commands (train.py, train_seeds.py).
+REFUSALS = (RunError, policy.CheckpointError, MemoryError, FolderInUse)
 
 
 def config_differences(saved: dict, current: RunConfig) -> list[str]:
