@@ -63,6 +63,25 @@ def test_seed_axis_equals_separate_runs():
   assert unprepared.train_chunk.lower(unprepared.init()).as_text() != chunk_text
 
 
+def test_multi_seed_chunk_keeps_its_conds():
+  """The warm-up's scripted actions and the updates are conds in the one-seed chunk; in the
+  multi-seed chunk they must stay conds (one unbatched phase for all seeds), not become selects
+  that run both branches: the warm-up would pay for every discarded update. Each chunk's conds
+  are counted in its jaxpr; a vmapped one-seed chunk (the old form) has fewer, since vmap turns
+  a cond on a batched predicate into a select."""
+  from tests.test_levers import _all_eqns
+
+  def conds(fn, ts):
+    return sum(e.primitive.name == "cond" for e in _all_eqns(jax.make_jaxpr(fn)(ts).jaxpr))
+
+  env = CaptureEnv(tiny(1).env)
+  one, two = Trainer(tiny(1), env), Trainer(tiny(2), env)
+  ts2 = two.init()
+  single, multi = conds(one.chunk, one.init()), conds(two.chunk_seeds, ts2)
+  assert single >= 2 and multi == single, (single, multi)
+  assert conds(jax.vmap(two.chunk), ts2) < single  # the test can tell the two forms apart
+
+
 @pytest.mark.slow
 def test_multi_seed_run_logs_exports_resumes_and_scores_held_out(tmp_path):
   """A 2-seed run (its second seed blind, TrainConfig.blind_touch_seeds) logs, exports, scores

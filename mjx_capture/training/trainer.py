@@ -138,7 +138,7 @@ class Trainer:
         {"out_shardings": (self.state_shardings, mesh_lib.replicated(mesh))})
     over_seeds = (lambda f, **kw: jax.vmap(f, **kw)) if self.seeds > 1 else (lambda f, **kw: f)
     self._init_jit = jax.jit(over_seeds(self.init_state), **init_out)
-    self.train_chunk = jax.jit(over_seeds(self.chunk), donate_argnums=0, **chunk_out)
+    self.train_chunk = jax.jit(self.chunk_seeds if self.seeds > 1 else self.chunk, donate_argnums=0, **chunk_out)
     self._evaluate = jax.jit(over_seeds(self.evaluate_one, in_axes=(0, 0, None, None, 0)), static_argnums=3)
     gains = jnp.asarray([0.0 if cfg.train.is_blind(i) else 1.0 for i in range(self.seeds)], jnp.float32)
     self.touch_gains = gains if self.seeds > 1 else gains[0]
@@ -257,14 +257,23 @@ class Trainer:
     return jnp.clip(expert + ac.warmup_noise * jax.random.normal(key, shape), -1.0, 1.0)
 
   # ------------------------------------------------------------------ one chunk
-  def iteration(self, ts: TrainerState, _):
+  def phase(self, env_steps: jax.Array, iteration: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(warm, due) of the iteration that starts at `env_steps`: whether it still acts with the
+    warm-up's actions, and whether its updates run."""
+    ac = self.cfg.agent
+    warm = env_steps < ac.learning_starts
+    due = (env_steps + self.cfg.train.num_envs >= ac.learning_starts) & (iteration % self.update_every == 0)
+    return warm, due
+
+  def iteration(self, ts: TrainerState, _, phase: Optional[tuple[jax.Array, jax.Array]] = None):
+    """One iteration of one seed; `phase` (warm, due) as given by a multi-seed chunk (chunk_seeds),
+    else from this seed's own counters."""
     ac, n = self.cfg.agent, self.cfg.train.num_envs
     key, k_act, k_rand, k_upd = jax.random.split(ts.key, 4)
     obs = self.seen(ts.touch_gain, ts.env_state.obs)
     learned = self.agent.explore(self.behaviour_params(ts.agent), self.normalize(ts.obs_stats, obs), k_act)
-    warm = ts.env_steps < ac.learning_starts
-    # cond: the scripted controller is skipped once the warm-up is over. Over vmapped seeds the
-    # predicate is batched, the cond becomes a select and both branches run (same values).
+    warm, due = self.phase(ts.env_steps, ts.iteration) if phase is None else phase
+    # cond: the scripted controller runs only in the warm-up, the updates only when due.
     action = jax.lax.cond(warm, lambda: self.warmup_action(ts.env_state, k_rand, learned.shape), lambda: learned)
 
     env_state = self._step_envs(ts.env_state, self.shard_batch(action))
@@ -289,7 +298,6 @@ class Trainer:
       shapes = jax.eval_shape(do_updates, agent_state)[1]
       return agent_state, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes), jnp.zeros(())
 
-    due = (env_steps >= ac.learning_starts) & (ts.iteration % self.update_every == 0)
     agent_state, losses, did = jax.lax.cond(due, do_updates, skip, ts.agent)
 
     ep = episode_stats(env_state.done, info["episode"])
@@ -297,15 +305,36 @@ class Trainer:
     return new, (ep, losses, did, jnp.mean(env_state.reward))
 
   def chunk(self, ts: TrainerState):
-    """One seed's chunk as a traceable function (train_chunk is its jit, vmapped over seeds)."""
+    """One seed's chunk as a traceable function (train_chunk is its jit)."""
     self.trace_count += 1
-    ts, (ep, losses, did, reward) = jax.lax.scan(self.iteration, ts, None, self.cfg.train.iters_per_chunk)
+    return self._chunk(ts)
+
+  def _chunk(self, ts: TrainerState):
+    ts, out = jax.lax.scan(self.iteration, ts, None, self.cfg.train.iters_per_chunk)
+    return ts, self.chunk_metrics(ts, *out)
+
+  def chunk_seeds(self, ts: TrainerState):
+    """Every seed's chunk (a leading seed axis; train_chunk is its jit when seeds > 1): the
+    one-seed chunk vmapped over every field but the step counters, which all seeds share (they
+    step in lockstep) and enter unbatched. With batched counters the warm-up's and the updates'
+    predicates would be batched, and a batched cond is a select that runs both branches: every
+    warm-up iteration would pay for the updates it discards, every later one for the scripted
+    controller. The counters leave the chunk as one per seed again."""
+    self.trace_count += 1
+    axes = jax.tree.map(lambda _: 0, ts).replace(env_steps=None, iteration=None)
+    shared = ts.replace(env_steps=ts.env_steps[0], iteration=ts.iteration[0])
+    out, metrics = jax.vmap(self._chunk, in_axes=(axes,), out_axes=(axes, 0))(shared)
+    per_seed = lambda x: jnp.broadcast_to(x, (self.seeds,))
+    return out.replace(env_steps=per_seed(out.env_steps), iteration=per_seed(out.iteration)), metrics
+
+  def chunk_metrics(self, ts: TrainerState, ep, losses, did, reward) -> dict:
+    """One seed's chunk summary from its per-iteration outputs (leading axis: iterations)."""
     n_upd = jnp.maximum(jnp.sum(did), 1)
     metrics = finalize_stats(jax.tree.map(jnp.sum, ep))
     metrics.update({k: jnp.sum(v) / n_upd for k, v in losses.items()})
     metrics["step_reward"] = jnp.mean(reward)
     metrics["updates"] = ts.agent.updates
-    return ts, metrics
+    return metrics
 
   # ------------------------------------------------------------------ evaluation
   def evaluate_one(self, policy_params, obs_stats, key, num_episodes: int, touch_gain=1.0):

@@ -1,0 +1,102 @@
+"""The multi-seed training chunk in three forms, timed in the warm-up and after it.
+
+  python bench/chunk_forms.py --preset gpu_demo --seeds 3 --form shared   [--out bench/results.csv]
+  python bench/chunk_forms.py --preset gpu_demo --seeds 3 --form vmapped  [--out ...]
+  python bench/chunk_forms.py --preset gpu_demo --seeds 3 --form lockstep [--out ...]
+
+`shared` is Trainer.train_chunk for seeds > 1 (Trainer.chunk_seeds: the one-seed chunk vmapped
+with the step counters, which all seeds share, unbatched, so the warm-up's scripted actions and
+the updates stay conds). `vmapped` is the form it replaced, jit(vmap(one-seed chunk)): there the
+phase's predicates are batched and each cond runs both branches as a select (updates in every
+warm-up iteration, the scripted controller in every later one). `lockstep` was the first fix
+tried: the scan outside the seed axis, each iteration vmapped with one unbatched phase. All three
+compute the same values (to float rounding; tests/test_seeds.py). Run each form as its own
+process, one after the other: each compiles, then times --chunks chunks of the warm-up (the
+preset's learning_starts) and --chunks after it, each chunk timed to completion.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from absl import app, flags  # noqa: E402
+
+FLAGS = flags.FLAGS
+flags.DEFINE_string("preset", "gpu_demo", "Trainer preset (its warm-up must span more than --chunks + 1 chunks).")
+flags.DEFINE_integer("seeds", 3, "Seeds in the program (> 1).")
+flags.DEFINE_enum("form", "shared", ["shared", "vmapped", "lockstep"], "Which chunk to time.")
+flags.DEFINE_integer("chunks", 5, "Chunks timed in each phase (after one untimed chunk that compiles).")
+flags.DEFINE_string("out", "", "Also append rows to this results.csv ('' = print only).")
+
+
+def lockstep_chunk(tr, ts):
+  """The scan outside the seed axis: each iteration vmapped over the seeds with one phase (warm,
+  due) from seed 0's counters."""
+  import jax
+  import jax.numpy as jnp
+
+  def step(ts, _):
+    phase = tr.phase(ts.env_steps[0], ts.iteration[0])
+    return jax.vmap(lambda t: tr.iteration(t, None, phase))(ts)
+
+  ts, out = jax.lax.scan(step, ts, None, tr.cfg.train.iters_per_chunk)
+  out = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), out)  # (iterations, seeds, ...) -> seeds first
+  return ts, jax.vmap(tr.chunk_metrics)(ts, *out)
+
+
+def main(_):
+  import jax
+  import numpy as np
+
+  from bench import common
+  from mjx_capture.config import preset
+  from mjx_capture.task.env import CaptureEnv
+  from mjx_capture.training.trainer import Trainer
+
+  if FLAGS.seeds < 2:
+    raise SystemExit("chunk_forms.py: --seeds must be > 1 (one seed has one form)")
+  cfg = preset(FLAGS.preset, env={"tactile": True}, train={"seeds": FLAGS.seeds})
+  per_chunk = cfg.train.steps_per_chunk
+  warm_chunks = cfg.agent.learning_starts // per_chunk
+  if warm_chunks < FLAGS.chunks + 1:
+    raise SystemExit(f"chunk_forms.py: the preset's warm-up is {warm_chunks} chunks; --chunks {FLAGS.chunks} "
+                     "needs one more than that")
+  tr = Trainer(cfg, CaptureEnv(cfg.env))
+  chunk = {"shared": lambda: tr.train_chunk, "vmapped": lambda: jax.jit(jax.vmap(tr.chunk), donate_argnums=0),
+           "lockstep": lambda: jax.jit(lambda ts: lockstep_chunk(tr, ts), donate_argnums=0)}[FLAGS.form]()
+  ts = tr.init()
+  t = time.perf_counter()
+  ts, m = chunk(ts)
+  jax.block_until_ready(m)
+  compile_s = time.perf_counter() - t
+  timed = {"warmup": [], "learning": []}
+  done = 1
+  while len(timed["learning"]) < FLAGS.chunks:
+    phase = "warmup" if done < warm_chunks else "learning"  # a chunk wholly in or after the warm-up
+    t = time.perf_counter()
+    ts, m = chunk(ts)
+    jax.block_until_ready(m)
+    if phase == "learning" or len(timed["warmup"]) < FLAGS.chunks:
+      timed[phase].append(time.perf_counter() - t)
+    done += 1
+  name, n = f"chunk_forms/{FLAGS.preset}/{FLAGS.form}", cfg.train.num_envs
+  rows = [(name, n, "first_chunk_s_incl_compile", compile_s)]
+  for phase, ts_ in timed.items():
+    med = float(np.median(ts_))
+    rows += [(name, n, f"{phase}_chunk_s_median", med),
+             (name, n, f"{phase}_env_steps_per_s_all_seeds", FLAGS.seeds * per_chunk / med)]
+    print(f"{FLAGS.form:>8}  {phase:>8}: median chunk {med:.3f} s ({len(ts_)} chunks), "
+          f"{FLAGS.seeds * per_chunk / med:,.0f} env steps/s for {FLAGS.seeds} seeds", flush=True)
+  print(f"{common.device_name()}; first chunk (compile) {compile_s:.1f} s", flush=True)
+  if FLAGS.out:
+    common.append_rows(rows, FLAGS.out)
+
+
+if __name__ == "__main__":
+  from mjx_capture import cli
+  with cli.reader_may_stop_early():
+    app.run(main)
