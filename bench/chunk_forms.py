@@ -26,11 +26,15 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from absl import app, flags  # noqa: E402
 
 FLAGS = flags.FLAGS
-flags.DEFINE_string("preset", "gpu_demo", "Trainer preset (its warm-up must span more than --chunks + 1 chunks).")
-flags.DEFINE_integer("seeds", 3, "Seeds in the program (> 1).")
-flags.DEFINE_enum("form", "shared", ["shared", "vmapped", "lockstep"], "Which chunk to time.")
-flags.DEFINE_integer("chunks", 5, "Chunks timed in each phase (after one untimed chunk that compiles).")
-flags.DEFINE_string("out", "", "Also append rows to this results.csv ('' = print only).")
+
+
+def _define_flags():
+  """Only when run as a script (absl's flags are global)."""
+  flags.DEFINE_string("preset", "gpu_demo", "Trainer preset (its warm-up must span more than --chunks + 1 chunks).")
+  flags.DEFINE_integer("seeds", 3, "Seeds in the program (> 1).")
+  flags.DEFINE_enum("form", "shared", ["shared", "vmapped", "lockstep"], "Which chunk to time.")
+  flags.DEFINE_integer("chunks", 5, "Chunks timed in each phase (after one untimed chunk that compiles).")
+  flags.DEFINE_string("out", "", "Also append rows to this results.csv ('' = print only).")
 
 
 def lockstep_chunk(tr, ts):
@@ -53,18 +57,24 @@ def main(_):
   import numpy as np
 
   from bench import common
-  from mjx_capture.config import preset
+  from mjx_capture.config import ConfigError, preset
   from mjx_capture.task.env import CaptureEnv
   from mjx_capture.training.trainer import Trainer
 
   if FLAGS.seeds < 2:
     raise SystemExit("chunk_forms.py: --seeds must be > 1 (one seed has one form)")
-  cfg = preset(FLAGS.preset, env={"tactile": True}, train={"seeds": FLAGS.seeds})
-  per_chunk = cfg.train.steps_per_chunk
-  warm_chunks = cfg.agent.learning_starts // per_chunk
+  try:
+    cfg = preset(FLAGS.preset, env={"tactile": True}, train={"seeds": FLAGS.seeds})
+  except (ConfigError, ValueError) as e:  # an unknown preset or a config it refuses: one line
+    raise SystemExit(f"chunk_forms.py: {e}") from None
+  per_chunk, starts = cfg.train.steps_per_chunk, cfg.agent.learning_starts
+  # Chunk k covers env steps [k, k + 1) * per_chunk; its updates start in the iteration whose
+  # steps reach learning_starts. Pure warm-up: (k + 1) * per_chunk < starts; pure learning:
+  # k * per_chunk >= starts; the chunk between is mixed and not timed.
+  warm_chunks = -(-starts // per_chunk) - 1  # the pure warm-up chunks: ceil(starts / per_chunk) - 1
   if warm_chunks < FLAGS.chunks + 1:
-    raise SystemExit(f"chunk_forms.py: the preset's warm-up is {warm_chunks} chunks; --chunks {FLAGS.chunks} "
-                     "needs one more than that")
+    raise SystemExit(f"chunk_forms.py: the preset's warm-up holds {warm_chunks} whole chunks before its first "
+                     f"update; --chunks {FLAGS.chunks} needs at least {FLAGS.chunks + 1}")
   tr = Trainer(cfg, CaptureEnv(cfg.env))
   chunk = {"shared": lambda: tr.train_chunk, "vmapped": lambda: jax.jit(jax.vmap(tr.chunk), donate_argnums=0),
            "lockstep": lambda: jax.jit(lambda ts: lockstep_chunk(tr, ts), donate_argnums=0)}[FLAGS.form]()
@@ -76,11 +86,12 @@ def main(_):
   timed = {"warmup": [], "learning": []}
   done = 1
   while len(timed["learning"]) < FLAGS.chunks:
-    phase = "warmup" if done < warm_chunks else "learning"  # a chunk wholly in or after the warm-up
+    phase = ("warmup" if (done + 1) * per_chunk < starts else
+             "learning" if done * per_chunk >= starts else None)  # None: the mixed chunk
     t = time.perf_counter()
     ts, m = chunk(ts)
     jax.block_until_ready(m)
-    if phase == "learning" or len(timed["warmup"]) < FLAGS.chunks:
+    if phase == "learning" or (phase == "warmup" and len(timed["warmup"]) < FLAGS.chunks):
       timed[phase].append(time.perf_counter() - t)
     done += 1
   name, n = f"chunk_forms/{FLAGS.preset}/{FLAGS.form}", cfg.train.num_envs
@@ -97,6 +108,7 @@ def main(_):
 
 
 if __name__ == "__main__":
+  _define_flags()
   from mjx_capture import cli
   with cli.reader_may_stop_early():
     app.run(main)

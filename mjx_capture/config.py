@@ -495,8 +495,8 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # held-out episodes (tactile mean 0.9795) and a periodic 0.95 at 70-165 s, against 0.950-0.978
     # and 263-309 s for `gpu_horizon`. On one H200 (session 29), 6 seeds of 480 s (9.4M steps):
     # best-selected policies 0.988 / 0.982 / 0.993 tactile (mean 0.988), 0.985 / 0.986 / 0.970
-    # blind (0.980), issue 15's success targets; its policies keep 0.99 on targets spinning up to
-    # 5 deg/s, where `gpu_horizon`'s fall to 0.23-0.37. But clean captures 0.91-0.96 (contact in
+    # blind (0.980), issue 15's success targets; the two of its policies tried score 0.99 on targets
+    # spinning up to 5 deg/s, where `gpu_horizon`'s fell to 0.23-0.37. But clean captures 0.91-0.96 (contact in
     # 4-10% of episodes) against 0.95-0.97. 10M transitions per seed need about 4 GB of device memory each.
     "gpu_demo": {"agent": {**_GPU_HORIZON_AGENT, "buffer_size": 10_000_000, "warmup": "scripted",
                            "warmup_noise": 0.5, "learning_starts": 256_000},
