@@ -9,7 +9,7 @@ with the step counters, which all seeds share, unbatched, so the warm-up's scrip
 the updates stay conds). `vmapped` is the form it replaced, jit(vmap(one-seed chunk)): there the
 phase's predicates are batched and each cond runs both branches as a select (updates in every
 warm-up iteration, the scripted controller in every later one). `lockstep` was the first fix
-tried: the scan outside the seed axis, each iteration vmapped with one unbatched phase. All three
+tried: the scan outside the seed axis, each iteration vmapped with the counters shared. All three
 compute the same values (to float rounding; tests/test_seeds.py). Run each form as its own
 process, one after the other: each compiles, then times --chunks chunks of the warm-up (the
 preset's learning_starts) and --chunks after it, each chunk timed to completion.
@@ -38,17 +38,16 @@ def _define_flags():
 
 
 def lockstep_chunk(tr, ts):
-  """The scan outside the seed axis: each iteration vmapped over the seeds with one phase (warm,
-  due) from seed 0's counters."""
+  """The scan outside the seed axis: each iteration vmapped over the seeds, the step counters
+  shared (unbatched, as Trainer.chunk_seeds has them)."""
   import jax
   import jax.numpy as jnp
 
-  def step(ts, _):
-    phase = tr.phase(ts.env_steps[0], ts.iteration[0])
-    return jax.vmap(lambda t: tr.iteration(t, None, phase))(ts)
-
-  ts, out = jax.lax.scan(step, ts, None, tr.cfg.train.iters_per_chunk)
+  axes = tr.seed_axes(ts)
+  step = jax.vmap(tr.iteration, in_axes=(axes, None), out_axes=(axes, 0))
+  ts, out = jax.lax.scan(step, tr.share_counters(ts), None, tr.cfg.train.iters_per_chunk)
   out = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), out)  # (iterations, seeds, ...) -> seeds first
+  ts = tr.split_counters(ts)
   return ts, jax.vmap(tr.chunk_metrics)(ts, *out)
 
 

@@ -265,14 +265,12 @@ class Trainer:
     due = (env_steps + self.cfg.train.num_envs >= ac.learning_starts) & (iteration % self.update_every == 0)
     return warm, due
 
-  def iteration(self, ts: TrainerState, _, phase: Optional[tuple[jax.Array, jax.Array]] = None):
-    """One iteration of one seed; `phase` (warm, due) as given by a multi-seed chunk (chunk_seeds),
-    else from this seed's own counters."""
+  def iteration(self, ts: TrainerState, _):
     ac, n = self.cfg.agent, self.cfg.train.num_envs
     key, k_act, k_rand, k_upd = jax.random.split(ts.key, 4)
     obs = self.seen(ts.touch_gain, ts.env_state.obs)
     learned = self.agent.explore(self.behaviour_params(ts.agent), self.normalize(ts.obs_stats, obs), k_act)
-    warm, due = self.phase(ts.env_steps, ts.iteration) if phase is None else phase
+    warm, due = self.phase(ts.env_steps, ts.iteration)
     # cond: the scripted controller runs only in the warm-up, the updates only when due.
     action = jax.lax.cond(warm, lambda: self.warmup_action(ts.env_state, k_rand, learned.shape), lambda: learned)
 
@@ -321,11 +319,24 @@ class Trainer:
     warm-up iteration would pay for the updates it discards, every later one for the scripted
     controller. The counters leave the chunk as one per seed again."""
     self.trace_count += 1
-    axes = jax.tree.map(lambda _: 0, ts).replace(env_steps=None, iteration=None)
-    shared = ts.replace(env_steps=ts.env_steps[0], iteration=ts.iteration[0])
-    out, metrics = jax.vmap(self._chunk, in_axes=(axes,), out_axes=(axes, 0))(shared)
+    axes = self.seed_axes(ts)
+    out, metrics = jax.vmap(self._chunk, in_axes=(axes,), out_axes=(axes, 0))(self.share_counters(ts))
+    return self.split_counters(out), metrics
+
+  @staticmethod
+  def seed_axes(ts: TrainerState) -> TrainerState:
+    """vmap axes of a multi-seed state whose step counters are shared (share_counters)."""
+    return jax.tree.map(lambda _: 0, ts).replace(env_steps=None, iteration=None)
+
+  @staticmethod
+  def share_counters(ts: TrainerState) -> TrainerState:
+    """The seeds' step counters as one (they step in lockstep: seed 0's are every seed's)."""
+    return ts.replace(env_steps=ts.env_steps[0], iteration=ts.iteration[0])
+
+  def split_counters(self, ts: TrainerState) -> TrainerState:
+    """The shared step counters as one per seed again, as the state is kept and checkpointed."""
     per_seed = lambda x: jnp.broadcast_to(x, (self.seeds,))
-    return out.replace(env_steps=per_seed(out.env_steps), iteration=per_seed(out.iteration)), metrics
+    return ts.replace(env_steps=per_seed(ts.env_steps), iteration=per_seed(ts.iteration))
 
   def chunk_metrics(self, ts: TrainerState, ep, losses, did, reward) -> dict:
     """One seed's chunk summary from its per-iteration outputs (leading axis: iterations)."""
