@@ -100,8 +100,8 @@ def main(_):
     if "warm" in FLAGS.caches and "cold" not in FLAGS.caches[:FLAGS.caches.index("warm")]:
       raise SystemExit("compile_time.py: --caches warm needs cold before it (the cold start fills the cache)")
     bench = f"compile_{FLAGS.preset}" + (f"/{FLAGS.tag}" if FLAGS.tag else "")
-    for name in FLAGS.caches:
-      s = first_row_s(folders[name], os.path.join(work, f"run_{name}"), resume=name == "resume")
+    for i, name in enumerate(FLAGS.caches):  # a folder each: `warm,warm` times two warm starts
+      s = first_row_s(folders[name], os.path.join(work, f"run{i}_{name}"), resume=name == "resume")
       print(f"preset {FLAGS.preset}  cache {name:>4}: first {FLAGS.until} {s:6.1f} s after launch", flush=True)
       rows.append((bench, "", f"first_{FLAGS.until}_s_{name}", s))
   finally:

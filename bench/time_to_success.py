@@ -48,6 +48,8 @@ def _define_flags():
   flags.DEFINE_integer("eval_every", 256_000, "Env steps between the periodic (selecting) evaluations.")
   flags.DEFINE_list("extra", [], "More train.py flags, e.g. --extra=--num_envs=512.")
   flags.DEFINE_string("out", "", "Also append rows to this results.csv ('' = print only).")
+  flags.DEFINE_string("tag", "", "Appended to the benchmark's name (time_to_success/PRESET/ARM/TAG), e.g. "
+                      "seed10 for a second set of seeds (--extra=--seed=10).")
   flags.DEFINE_string("keep", "", "Also copy each start's final.json, eval.csv and train.csv into "
                       "KEEP/run<i>_<cache>/ ('' = keep nothing: the run folders are temporary).")
 
@@ -130,7 +132,8 @@ def main(_):
   budgets = parse_budgets(FLAGS.budgets, FLAGS.allowance_s)
   work = tempfile.mkdtemp(prefix="time_to_success_")
   cache_dir = os.path.join(work, "cache")
-  rows, bench = [], f"time_to_success/{FLAGS.preset}/{'tactile' if FLAGS.tactile else 'no_tactile'}"
+  rows, bench = [], f"time_to_success/{FLAGS.preset}/{'tactile' if FLAGS.tactile else 'no_tactile'}" + (
+      f"/{FLAGS.tag}" if FLAGS.tag else "")
   try:
     for i, (cache, budget) in enumerate(budgets):
       logdir = os.path.join(work, f"run{i}_{cache}")

@@ -284,8 +284,10 @@ def define_compile_cache_flag(flag_values=flags.FLAGS) -> None:
   from mjx_capture import compile_cache
 
   flags.DEFINE_string("compile_cache", None, "Folder of JAX's persistent compilation cache: a second start on "
-                      f"this machine loads its compiled programs instead of recompiling [default "
-                      f"{compile_cache.default_dir()}; --compile_cache= turns it off].", flag_values=flag_values)
+                      f"this machine loads its compiled programs instead of recompiling; train.py also keeps its "
+                      "whole training and evaluation programs in its programs/ folder, found without "
+                      f"tracing them [default {compile_cache.default_dir()}; --compile_cache= turns both off].",
+                      flag_values=flag_values)
 
 
 def quiet_mjx_import() -> None:

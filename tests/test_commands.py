@@ -30,9 +30,9 @@ def test_console_script_help_and_refusal(name, flag):
 
 @pytest.mark.slow
 def test_compile_cache_flag_fills_a_folder_and_a_cached_start_learns_the_same(tmp_path):
-  """--compile_cache=DIR: the first start writes compiled programs there, a second start loads
-  them and computes exactly what the first did; --compile_cache= writes none; an unusable folder
-  is refused in one line."""
+  """--compile_cache=DIR: the first start writes compiled programs there and its traced chunk and
+  evaluation to DIR/programs (program_store.py), a second start loads them and computes exactly
+  what the first did; --compile_cache= writes none; an unusable folder is refused in one line."""
   from test_training import TINY_FLAGS, run_cli
 
   cache = tmp_path / "cache"
@@ -45,10 +45,13 @@ def test_compile_cache_flag_fills_a_folder_and_a_cached_start_learns_the_same(tm
     if i == 0:
       entries = set(os.listdir(cache))
       assert entries, "the first start cached nothing"
+      programs = sorted(os.listdir(cache / "programs"))
+      assert [p.split("-")[0] for p in programs] == ["evaluate", "train_chunk"]
     with open(tmp_path / f"run{i}" / "train.csv") as f:
       rows.append([{k: v for k, v in row.items() if k not in ("wall_s", "chunk_s", "steps_per_s")}
                    for row in csv.DictReader(f)])
   assert set(os.listdir(cache)) == entries  # the second start found every program it needed
+  assert sorted(os.listdir(cache / "programs")) == programs
   assert len(rows[0]) >= 3 and rows[0] == rows[1]  # all but the timings
   r = run_cli("train.py", "--compile_cache=/proc/no_such/cache", *TINY_FLAGS, f"--logdir={tmp_path / 'x'}",
               env=env_free)

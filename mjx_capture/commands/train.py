@@ -41,6 +41,9 @@ def define_flags() -> None:
   flags.DEFINE_bool("compile_ahead", True, "Compile the evaluation programs in a background thread while training "
                     "starts, so the first evaluation does not wait for its compile (the same programs and "
                     "numbers); --compile_ahead=false compiles each when it is first called.")
+  flags.DEFINE_bool("store_programs", True, "Keep the traced training and evaluation programs in the "
+                    "compilation cache's programs/ folder, so that a later start finds them without tracing "
+                    "(mjx_capture/program_store.py); off with --compile_cache= or --store_programs=false.")
   flags.DEFINE_bool("distributed", False, "Call jax.distributed.initialize() first: one process per host of a "
                     "multi-host run (coordinator from the cluster's environment, e.g. SLURM).")
 
@@ -88,10 +91,10 @@ def build_config(logdir: str):
 
 
 def main() -> int:
-  from mjx_capture import compile_cache
+  from mjx_capture import compile_cache, program_store
   from mjx_capture.training import loop
 
-  compile_cache.enable(FLAGS.compile_cache)
+  cache_dir = compile_cache.enable(FLAGS.compile_cache)
   if FLAGS.distributed:
     import jax
 
@@ -99,7 +102,8 @@ def main() -> int:
   logdir = FLAGS.logdir or default_logdir()
   cfg = build_config(logdir)
   try:
-    loop.train(cfg, logdir, resume=FLAGS.resume, progress=FLAGS.progress, compile_ahead=FLAGS.compile_ahead)
+    loop.train(cfg, logdir, resume=FLAGS.resume, progress=FLAGS.progress, compile_ahead=FLAGS.compile_ahead,
+               programs=program_store.folder_for(cache_dir) if FLAGS.store_programs else None)
   except loop.REFUSALS as e:
     raise Refused(str(e)) from None
   return 0

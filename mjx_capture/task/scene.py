@@ -117,6 +117,13 @@ def _patched_spec(cfg: EnvConfig, path: str) -> mujoco.MjSpec:
   return spec
 
 
+def model_bytes(m: mujoco.MjModel) -> bytes:
+  """The compiled model as MuJoCo's binary MJB: every number of it, whatever files it came from."""
+  buf = np.zeros(mujoco.mj_sizeModel(m), np.uint8)
+  mujoco.mj_saveModel(m, None, buf)
+  return buf.tobytes()
+
+
 def load_scene(cfg: EnvConfig, mjx_impl: Optional[str] = "jax") -> Scene:
   """Compiles the scene for `cfg` and precomputes ids and geometry. `mjx_impl=None` skips the
   MJX model (C-only uses such as rendering)."""

@@ -25,6 +25,7 @@ import numpy as np
 
 from mjx_capture import policy
 from mjx_capture.config import SCHEDULING_FIELDS, RunConfig
+from mjx_capture.program_store import ProgramStore
 from mjx_capture.task.env import CaptureEnv
 from mjx_capture.training import checkpoint
 from mjx_capture.training.evaluation import heldout_seed, selection_seed, summarize
@@ -86,25 +87,27 @@ def _rows(metrics: dict, seeds: int) -> list[dict]:
 
 def train(cfg: RunConfig, logdir: str, resume: bool = False, progress: bool = True,
           max_chunks: Optional[int] = None, provenance: Optional[dict] = None,
-          compile_ahead: bool = True) -> list[dict]:
+          compile_ahead: bool = True, programs: Optional[str] = None) -> list[dict]:
   """Runs (or resumes) training into `logdir`; returns the final evaluation summary of each
   seed. `max_chunks` stops early after that many chunks in this call (used to test resumption);
   `provenance` is added to every exported policy's policy.json (e.g. command, device).
   The run's programs are traced first, from empty trace caches (Trainer.prepare), so that they
   are the ones the persistent cache holds for this config. `compile_ahead` compiles the
   evaluation programs in the background while training starts (the same programs, ready sooner);
-  a run that `max_chunks` will stop early skips it, as it may never evaluate."""
+  a run that `max_chunks` will stop early skips it, as it may never evaluate. `programs` is a
+  folder of traced programs (program_store.py): a warm start then does not trace them; None
+  keeps to JAX's own cache."""
   try:
     os.makedirs(logdir, exist_ok=True)
     with RunLock(logdir, jax.process_index()):
-      return _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead)
+      return _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead, programs)
   except OSError as e:  # a log or sidecar on a full or read-only disk, a missing file, a bad path
     steps = checkpoint.complete_steps(os.path.join(logdir, "checkpoints"))
     kept = f"; the last complete checkpoint ({steps[-1]}) is intact: continue with --resume" if steps else ""
     raise RunError(f"{type(e).__name__}: {e}{kept}") from None
 
 
-def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead):
+def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead, programs):
   tc, seeds = cfg.train, cfg.train.seeds
   ckpt_dir = os.path.join(logdir, "checkpoints")
   config_path = os.path.join(logdir, "config.json")
@@ -153,7 +156,8 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead)
   start_steps = steps_of(ts)
   if resume and start_steps >= tc.total_steps:
     raise RunError(f"{logdir} finished at {start_steps:,} env steps: raise --total_steps to train it further")
-  trainer.prepare(ts, [tc.eval_episodes, tc.heldout_episodes] if compile_ahead and max_chunks is None else [])
+  trainer.prepare(ts, [tc.eval_episodes, tc.heldout_episodes] if compile_ahead and max_chunks is None else [],
+                  store=ProgramStore(programs) if programs else None)
   if not resume:  # a folder whose earlier run never reached a checkpoint: its logs start anew
     for name in ("train.csv", "eval.csv", "final.json"):
       if os.path.exists(os.path.join(logdir, name)):
@@ -210,7 +214,7 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead)
   try:
     while steps_of(ts) < tc.total_steps:
       t0 = time.perf_counter()
-      ts, m = trainer.train_chunk(ts)
+      ts, m = trainer.run_chunk(ts)
       rows = _rows(m, seeds)  # blocks until the chunk is done
       dt = time.perf_counter() - t0
       steps = steps_of(ts)

@@ -10,6 +10,8 @@ with `cfg.train.devices > 1` the one-seed program is sharded over a device mesh 
 
 from __future__ import annotations
 
+import functools
+import sys
 import threading
 from concurrent.futures import Future
 from typing import Any, Optional, Sequence
@@ -19,10 +21,12 @@ import jax
 import jax.numpy as jnp
 from jax.sharding import Mesh
 
-from mjx_capture import agents
+from mjx_capture import agents, program_store
 from mjx_capture.agents import normalization, replay
 from mjx_capture.config import RunConfig
+from mjx_capture.program_store import ProgramKey, ProgramStore
 from mjx_capture.task import observation, scripted
+from mjx_capture.task import scene as scene_lib
 from mjx_capture.task.env import EPISODE_METRICS, AutoReset
 from mjx_capture.training import evaluation, memory
 from mjx_capture.training import mesh as mesh_lib
@@ -143,6 +147,9 @@ class Trainer:
     gains = jnp.asarray([0.0 if cfg.train.is_blind(i) else 1.0 for i in range(self.seeds)], jnp.float32)
     self.touch_gains = gains if self.seeds > 1 else gains[0]
     self._eval_ready: dict[int, Future] = {}  # episode count -> its background compile (compile_evaluations)
+    self._eval_run: dict[int, Any] = {}  # episode count -> its stored program, compiled (prepare)
+    self._chunk_run = None
+    self._model_bytes: Optional[bytes] = None
 
   def touch_gain(self, seed: int) -> float:
     """1.0, or 0.0 where seed `seed` is of the blind arm."""
@@ -155,9 +162,16 @@ class Trainer:
       pending.exception()  # waits; a failed compile is left for the call below to meet and report
     if self.placement is not None:  # loaded policies and the run's own, placed alike: one program
       policy_params, obs_stats = jax.device_put((policy_params, obs_stats), self.placement)
+    run = self._eval_run.get(num_episodes)
+    if run is not None:
+      try:
+        return run(policy_params, obs_stats, key, self.touch_gains)
+      except TypeError:  # other arguments than the run's own (a loaded policy): jit compiles them
+        pass
     return self._evaluate(policy_params, obs_stats, key, num_episodes, self.touch_gains)
 
-  def prepare(self, ts: TrainerState, episode_counts: Sequence[int] = ()):
+  def prepare(self, ts: TrainerState, episode_counts: Sequence[int] = (),
+              store: Optional[ProgramStore] = None):
     """Traces the run's programs before its first chunk, from empty trace caches and in one
     thread: the chunk for `ts`, then the evaluation for each of `episode_counts`, whose compile
     goes on in the background (compile_evaluations). JAX names and shares a program's helper
@@ -166,35 +180,84 @@ class Trainer:
     second run in one process (tests, notebooks), would compile its programs again. Clearing the
     caches also drops the process's compiled programs from memory; they come back from the
     persistent cache. Returns the chunk's `jax.stages.Lowered`, which the first `train_chunk`
-    call reuses."""
-    jax.clear_caches()
-    lowered = self.train_chunk.lower(ts)
-    if episode_counts:
-      self.compile_evaluations(ts, episode_counts)
-    return lowered
+    call reuses.
 
-  def compile_evaluations(self, ts: TrainerState, episode_counts: Sequence[int]) -> None:
+    With a `store` (program_store.py; one device) each program is first looked up there by
+    what it is built from: a hit is not traced at all, a miss is traced, exported and stored.
+    `run_chunk` and `evaluate` then call these programs, compiled through JAX's cache. Returns
+    None then."""
+    jax.clear_caches()
+    if store is None or self.mesh is not None:
+      lowered = self.train_chunk.lower(ts)
+      if episode_counts:
+        self.compile_evaluations(ts, episode_counts)
+      return lowered
+    chunk = self.stored_program(store, "train_chunk", self.train_chunk, (ts,))
+    if episode_counts:
+      self.compile_evaluations(ts, episode_counts, store)
+    self._chunk_run = chunk.compile((ts,), donate=True)
+    return None
+
+  def program_key(self, name: str, args: Sequence[Any], static: Any = None) -> ProgramKey:
+    """The store's key of this trainer's program `name` called with `args` (program_store.py)."""
+    if self._model_bytes is None:
+      mj_model = getattr(getattr(self.env, "scene", None), "mj_model", None)
+      self._model_bytes = b"" if mj_model is None else scene_lib.model_bytes(mj_model)
+    return ProgramKey.of(name, args, config=self.cfg.to_dict(), model_bytes=self._model_bytes,
+                         code_objects=(self.env, self.agent), static=static)
+
+  def stored_program(self, store: ProgramStore, name: str, fn, args: Sequence[Any], static: Any = None):
+    """Program `name` (`fn(*args)`) from `store`, or traced, exported and stored there."""
+    key = self.program_key(name, args, static)
+    program = store.load(key)
+    if program is None:
+      program = program_store.export(fn, args)
+      store.save(key, program)
+    return program
+
+  def run_chunk(self, ts: TrainerState):
+    """`train_chunk(ts)`, through the stored program `prepare` compiled where it did."""
+    if self._chunk_run is not None:
+      try:
+        return self._chunk_run(ts)
+      except TypeError as e:  # a state unlike the one it was stored for: jit traces its own
+        print(f"warning: program store: the stored chunk does not fit this state ({str(e).splitlines()[0]})",
+              file=sys.stderr)
+        self._chunk_run = None
+    return self.train_chunk(ts)
+
+  def compile_evaluations(self, ts: TrainerState, episode_counts: Sequence[int],
+                          store: Optional[ProgramStore] = None) -> None:
     """Compiles the evaluation program for each episode count in a background thread, so that
     it is ready when the run first evaluates instead of being compiled then (the first chunk runs
     meanwhile; XLA compiles on the host, mostly on one core). jit's own cache receives the
     executables: `evaluate` runs the very same programs, so the numbers do not change. The programs
     are traced here, from `ts` before a chunk donates it, in the caller's thread, and only compiled
     in the background: two threads tracing at once fill JAX's trace caches in an order that varies
-    from run to run, and with it the lowered text, which is the persistent cache's key."""
+    from run to run, and with it the lowered text, which is the persistent cache's key. With a
+    `store`, each program is taken from it or exported to it here (prepare), and compiled in the
+    background; `evaluate` calls that."""
     args = (self.policy_params(ts), ts.obs_stats, jax.random.PRNGKey(0))
     counts = [n for n in dict.fromkeys(episode_counts) if n > 0 and n not in self._eval_ready]
     futures = {n: Future() for n in counts}
-    lowered = {}
+    prepared = {}
     for n in counts:
       try:
-        lowered[n] = self._evaluate.lower(*args, n, self.touch_gains)
+        if store is None:
+          prepared[n] = self._evaluate.lower(*args, n, self.touch_gains)
+        else:
+          fn = functools.partial(self._eval_with_count, n)
+          prepared[n] = self.stored_program(store, "evaluate", fn, (*args, self.touch_gains), static=n)
       except Exception as e:  # noqa: BLE001 - handed to the caller through the future
         futures[n].set_exception(e)
 
     def work():
-      for n, low in lowered.items():
+      for n, ready in prepared.items():
         try:
-          low.compile()
+          if store is None:
+            ready.compile()
+          else:
+            self._eval_run[n] = ready.compile((*args, self.touch_gains))
           futures[n].set_result(None)
         except BaseException as e:  # noqa: BLE001 - handed to the caller through the future
           futures[n].set_exception(e)
@@ -203,6 +266,9 @@ class Trainer:
     # Not a daemon: one torn down inside XLA's compiler at interpreter exit can abort the process,
     # so an interrupted run waits for the compile in flight (seconds) before it exits.
     threading.Thread(target=work, name=COMPILE_THREAD).start()
+
+  def _eval_with_count(self, num_episodes: int, policy_params, obs_stats, key, touch_gains):
+    return self._evaluate(policy_params, obs_stats, key, num_episodes, touch_gains)
 
   @property
   def effective_utd(self) -> float:

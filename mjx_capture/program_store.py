@@ -1,0 +1,296 @@
+"""Traced programs kept on disk and found without tracing them: the rest of a warm start.
+
+JAX's persistent cache (compile_cache.py) finds a compiled program by its lowered text, so every
+start traces and lowers the training chunk and the evaluations before it can look them up: 6 s
+for the chunk and 4 s per evaluation program on the 2-core CPU, more than the cache then saves
+(bench/RESULTS.md, "Start-up"). This store keeps each program as JAX exports it (`jax.export`:
+StableHLO, the supported serialization) and finds it by what it is built from, so a warm start
+deserializes it, wraps it in a one-call jit, which lowers at once, and gets the executable from
+JAX's cache: no Python trace of the env or the learner at all. The numbers are those of the
+plain jit (tests/test_program_store.py compares every output bitwise).
+
+What a key covers (`ProgramKey`): the program's name and its static arguments; the run's whole
+configuration; the compiled MuJoCo model (its MJB bytes, so scene file, includes and patches);
+the source of the mjx_capture package and of the modules defining the classes the program is
+made from (a learner or env registered from elsewhere); the arguments' tree, shapes, dtypes,
+weak types and shardings; JAX's configuration (precision, x64, PRNG, ...), $XLA_FLAGS, the
+versions of jax, jaxlib, its plugins, mujoco, flax, optax and numpy, the Python version; and the
+devices. What it cannot see is a change to an installed package that keeps its version (an
+edited site-packages): `--compile_cache=` turns this store off with JAX's cache, and deleting
+its folder (`programs/` inside the cache folder) empties it.
+
+A file is checked against the SHA-256 it carries before it is read; a corrupt, truncated or
+unloadable entry is deleted with a one-line warning and traced again. The output tree travels
+pickled beside the StableHLO: entries are trusted as JAX's own cache is, written by this
+user's earlier runs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import json
+import os
+import pickle
+import platform
+import re
+import sys
+import tempfile
+from dataclasses import dataclass
+from importlib import metadata
+from typing import Any, Callable, Iterable, Optional, Sequence
+
+FORMAT = 1
+MAGIC = b"mjx-capture program %d\n" % FORMAT
+SUFFIX = ".jaxexport"
+MAX_ENTRIES = 32  # the least recently used beyond this are deleted (a chunk is about 0.5-2 MB)
+FOLDER = "programs"  # inside the compilation cache's folder
+
+_DISTRIBUTIONS = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "flax", "optax", "numpy", "ml-dtypes")
+_PLUGIN_PREFIXES = ("jax-cuda", "jax_cuda", "jax-rocm", "jax_rocm", "nvidia-")
+_CONFIG_IGNORED = ("cache", "log", "traceback", "pprint", "dump", "mtls", "explain")
+_PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
+
+
+def folder_for(cache_dir: Optional[str]) -> Optional[str]:
+  """The store's folder inside JAX's cache folder `cache_dir`, or None where that cache is off."""
+  return os.path.join(cache_dir, FOLDER) if cache_dir else None
+
+
+def _digest(data: bytes) -> str:
+  return hashlib.sha256(data).hexdigest()
+
+
+def _source_files(objects: Iterable[Any]) -> list[str]:
+  """The package's .py files, and the file of every class in the MRO of each of `objects`."""
+  files = set()
+  for root, _, names in os.walk(_PACKAGE_DIR):
+    files.update(os.path.join(root, n) for n in names if n.endswith(".py"))
+  for obj in objects:
+    for cls in type(obj).__mro__:
+      try:
+        path = inspect.getsourcefile(cls)
+      except TypeError:  # builtins
+        path = None
+      if path and os.path.exists(path):
+        files.add(os.path.abspath(path))
+  return sorted(files)
+
+
+def source_digest(objects: Iterable[Any] = ()) -> str:
+  h = hashlib.sha256()
+  for path in _source_files(objects):
+    rel = os.path.relpath(path, _PACKAGE_DIR) if path.startswith(_PACKAGE_DIR) else path
+    with open(path, "rb") as f:
+      h.update(rel.encode() + b"\0" + f.read() + b"\0")
+  return h.hexdigest()
+
+
+def versions() -> dict[str, str]:
+  found = {}
+  for dist in metadata.distributions():
+    name = (dist.metadata["Name"] or "").lower()
+    if name in _DISTRIBUTIONS or name.startswith(_PLUGIN_PREFIXES):
+      found[name] = dist.version
+  found["python"] = platform.python_version()
+  return dict(sorted(found.items()))
+
+
+def jax_settings() -> dict[str, str]:
+  import jax
+
+  values = {k: repr(v) for k, v in jax.config.values.items() if not any(s in k for s in _CONFIG_IGNORED)}
+  return {**dict(sorted(values.items())), "XLA_FLAGS": os.environ.get("XLA_FLAGS", "")}
+
+
+def devices() -> list[str]:
+  import jax
+
+  backend = jax.devices()[0].client
+  return [backend.platform, backend.platform_version] + [f"{d.id}:{d.device_kind}" for d in jax.devices()]
+
+
+def signature(args: Sequence[Any]) -> dict:
+  """The arguments as a compiled program sees them: tree, and each leaf's shape, dtype, weak
+  type and sharding."""
+  import jax
+
+  leaves, tree = jax.tree.flatten(args)
+  # MJX's static fields print as wrapper objects with their address; what they hold is the
+  # model's, which the key has whole.
+  tree_text = re.sub(r" at 0x[0-9a-fA-F]+", "", str(tree))
+
+  def leaf(x):
+    aval = jax.typeof(x)
+    return [list(aval.shape), str(aval.dtype), bool(aval.weak_type), repr(getattr(x, "sharding", None))]
+  return {"tree": tree_text, "leaves": [leaf(x) for x in leaves]}
+
+
+@dataclass(frozen=True)
+class ProgramKey:
+  """What one program is built from (the module docstring); `digest` names its file."""
+
+  name: str
+  parts: str  # canonical JSON of everything else
+
+  @classmethod
+  def of(cls, name: str, args: Sequence[Any], *, config: dict, model_bytes: bytes,
+         code_objects: Iterable[Any] = (), static: Any = None) -> "ProgramKey":
+    parts = {"format": FORMAT, "static": repr(static), "config": config, "model": _digest(model_bytes),
+             "source": source_digest(code_objects), "args": signature(args), "versions": versions(),
+             "jax": jax_settings(), "devices": devices()}
+    return cls(name, json.dumps(parts, sort_keys=True, default=repr))
+
+  @property
+  def digest(self) -> str:
+    return _digest(self.name.encode() + b"\0" + self.parts.encode())[:40]
+
+
+@dataclass(frozen=True)
+class StoredProgram:
+  """One exported program over flat arguments, and the trees around it."""
+
+  exported: Any  # jax.export.Exported of the flattened function
+  out_tree: Any  # jax.tree_util.PyTreeDef of its outputs
+
+  def compile(self, args: Sequence[Any], donate: bool = False) -> Callable:
+    """The program, compiled (through JAX's cache) for `args`, as a function of the same
+    arguments that returns the outputs' tree. A call with another argument tree raises TypeError."""
+    import jax
+
+    leaves, in_tree = jax.tree.flatten(args)
+    call = jax.jit(self.exported.call, donate_argnums=tuple(range(len(leaves))) if donate else ())
+    compiled = call.lower(*leaves).compile()
+    out_tree = self.out_tree
+
+    def run(*call_args):
+      call_leaves, tree = jax.tree.flatten(call_args)
+      if tree != in_tree:
+        raise TypeError("the arguments' tree is not the one the stored program was exported for")
+      return jax.tree.unflatten(out_tree, compiled(*call_leaves))
+    return run
+
+
+def export(fn: Callable, args: Sequence[Any]) -> StoredProgram:
+  """`fn(*args)` traced and exported over its flattened arguments (custom pytree nodes need no
+  serialization rules then), serialized and read back: exactly what a later start loads."""
+  import jax
+  from jax import export as jax_export
+
+  leaves, in_tree = jax.tree.flatten(args)
+  out_trees = []
+
+  def flat(*flat_args):
+    out_leaves, out_tree = jax.tree.flatten(fn(*jax.tree.unflatten(in_tree, flat_args)))
+    out_trees.append(out_tree)
+    return out_leaves
+  exported = jax_export.export(jax.jit(flat))(*leaves)
+  try:  # what a later start compiles, so that both find the same entry in JAX's cache
+    exported = jax_export.deserialize(exported.serialize())
+  except ImportError:  # no flatbuffers: the program runs, and `save` says it cannot be stored
+    pass
+  return StoredProgram(exported, out_trees[-1])
+
+
+class ProgramStore:
+  """Exported programs in `directory`, one file per ProgramKey. Every failure to read or write is
+  a one-line warning and a trace, never a failed run."""
+
+  def __init__(self, directory: str, max_entries: int = MAX_ENTRIES):
+    self.directory = os.path.abspath(os.path.expanduser(directory))
+    self.max_entries = max_entries
+    self.loaded: list[str] = []  # program names this process found / stored (start-up reports)
+    self.saved: list[str] = []
+    self._write_failed = False
+
+  def path(self, key: ProgramKey) -> str:
+    return os.path.join(self.directory, f"{key.name}-{key.digest}{SUFFIX}")
+
+  def has(self, key: ProgramKey) -> bool:
+    return os.path.exists(self.path(key))
+
+  def load(self, key: ProgramKey) -> Optional[StoredProgram]:
+    """The stored program for `key`, or None (absent, or unusable: then deleted)."""
+    from jax import export as jax_export
+
+    path = self.path(key)
+    try:
+      with open(path, "rb") as f:
+        blob = f.read()
+    except FileNotFoundError:
+      return None
+    except OSError as e:
+      self._warn(f"cannot read {path} ({e.strerror}); tracing it again")
+      return None
+    head, sep, rest = blob.partition(b"\n")
+    digest, sep2, payload = rest.partition(b"\n")
+    problem = program = None
+    if head + sep != MAGIC or not sep2:
+      problem = "not a stored program of this format"
+    elif _digest(payload) != digest.decode("ascii", "replace"):
+      problem = "its checksum does not match (truncated or altered)"
+    else:
+      try:
+        serialized, out_tree = pickle.loads(payload)
+        program = StoredProgram(jax_export.deserialize(bytearray(serialized)), out_tree)
+      except Exception as e:  # noqa: BLE001 - any failure to read it means: trace it again
+        problem = f"it does not load ({type(e).__name__}: {str(e).splitlines()[0][:200] if str(e) else ''})"
+    if problem:
+      self._warn(f"{path}: {problem}; deleted, tracing it again")
+      self._remove(path)
+      return None
+    try:
+      os.utime(path)  # recently used: kept by prune
+    except OSError:
+      pass
+    self.loaded.append(key.name)
+    return program
+
+  def save(self, key: ProgramKey, program: StoredProgram) -> bool:
+    """Writes `program` for `key` (atomically); False (with one warning) where it cannot be
+    serialized or the folder written."""
+    try:
+      payload = pickle.dumps((bytes(program.exported.serialize()), program.out_tree),
+                             protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception as e:  # noqa: BLE001 - a program that cannot be serialized is only not stored
+      self._warn(f"{key.name} cannot be stored ({type(e).__name__}: {e}); it is traced on every start")
+      return False
+    tmp = None
+    try:
+      os.makedirs(self.directory, exist_ok=True)
+      fd, tmp = tempfile.mkstemp(dir=self.directory, prefix=".tmp-", suffix=SUFFIX)
+      with os.fdopen(fd, "wb") as f:
+        f.write(MAGIC + _digest(payload).encode() + b"\n")
+        f.write(payload)
+      os.replace(tmp, self.path(key))
+    except OSError as e:
+      if tmp:
+        self._remove(tmp)
+      if not self._write_failed:
+        self._warn(f"cannot write to {self.directory} ({e.strerror}); programs are traced on every start")
+        self._write_failed = True
+      return False
+    self.saved.append(key.name)
+    self.prune()
+    return True
+
+  def prune(self) -> None:
+    """Deletes the least recently used entries beyond `max_entries`."""
+    try:
+      entries = [e for e in os.scandir(self.directory) if e.name.endswith(SUFFIX) and not e.name.startswith(".")]
+      entries.sort(key=lambda e: e.stat().st_mtime, reverse=True)
+    except OSError:
+      return
+    for e in entries[self.max_entries:]:
+      self._remove(e.path)
+
+  @staticmethod
+  def _remove(path: str) -> None:
+    try:
+      os.remove(path)
+    except OSError:
+      pass
+
+  @staticmethod
+  def _warn(message: str) -> None:
+    print(f"warning: program store: {message}", file=sys.stderr)
