@@ -129,6 +129,7 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
   t_start = time.perf_counter()  # compile included, as a user waits for it
   env = CaptureEnv(cfg.env)
   trainer = Trainer(cfg, env)
+  startup = Startup(t_start)
   prog = Progress(tc.total_steps, progress)
   prog.note(f"mjx-capture: tactile={cfg.env.tactile} obs={env.observation_size}-D  "
             f"num_envs={tc.num_envs}{f' x {seeds} seeds' if seeds > 1 else ''}  "
@@ -136,6 +137,7 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
             f"utd={trainer.effective_utd:.4g} ({trainer.updates_per_iter} update(s) every "
             f"{trainer.update_every} iteration(s))  logdir={logdir}")
   ts = trainer.init()
+  startup.mark("init")
   if trainer.memory_warning:
     prog.note(trainer.memory_warning)
   exclude = () if tc.checkpoint_buffer else ("buffer",)
@@ -156,8 +158,10 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
   start_steps = steps_of(ts)
   if resume and start_steps >= tc.total_steps:
     raise RunError(f"{logdir} finished at {start_steps:,} env steps: raise --total_steps to train it further")
+  store = ProgramStore(programs) if programs else None
   trainer.prepare(ts, [tc.eval_episodes, tc.heldout_episodes] if compile_ahead and max_chunks is None else [],
-                  store=ProgramStore(programs) if programs else None)
+                  store=store)
+  startup.mark("programs")
   if not resume:  # a folder whose earlier run never reached a checkpoint: its logs start anew
     for name in ("train.csv", "eval.csv", "final.json"):
       if os.path.exists(os.path.join(logdir, name)):
@@ -226,6 +230,9 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
         tb.write(tag(i, "train"), steps, row)
       prog.show(steps, sps, rows, last_eval)
       chunks += 1
+      if chunks == 1:
+        startup.mark("first_chunk")
+        prog.note(startup.summary(store))
       out_of_time = tc.time_limit_s > 0 and time.perf_counter() - t_start >= tc.time_limit_s
       done = steps >= tc.total_steps or out_of_time
       if tc.eval_every and (steps - max(last_eval_at, 0) >= tc.eval_every) and not done:
@@ -255,7 +262,7 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
   save(ts)
   if tc.heldout_episodes:
     prog.note(f"held-out evaluation: {tc.heldout_episodes} episodes per seed, best and last policy")
-    heldout(trainer, cfg, logdir, ts, best, steps, train_wall)
+    heldout(trainer, cfg, logdir, ts, best, steps, train_wall, startup.seconds)
   for i, s in enumerate(summaries):
     prog.note(f"done{f' (seed {i})' if seeds > 1 else ''}: {steps:,} env steps in {fmt_time(train_wall)}; "
               f"final eval success {s['success_rate']:.3f} "
@@ -264,8 +271,27 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
   return summaries
 
 
+class Startup:
+  """Where a run's start-up goes, from the loop's clock: each mark is the seconds since the
+  previous one (env and trainer built with `init`; `programs`: traced or taken from the store,
+  compiled or loaded from JAX's cache; `first_chunk` the first chunk's own run)."""
+
+  def __init__(self, t0: float):
+    self.last, self.seconds = t0, {}
+
+  def mark(self, name: str) -> None:
+    now = time.perf_counter()
+    self.seconds[name] = round(now - self.last, 3)
+    self.last = now
+
+  def summary(self, store: Optional[ProgramStore]) -> str:
+    found = f" ({len(store.loaded)} from the store, {len(store.saved)} stored)" if store else ""
+    return ("start-up: " + ", ".join(f"{k.replace('_', ' ')} {v:.1f} s" for k, v in self.seconds.items())
+            + found + f"; {sum(self.seconds.values()):.1f} s in all")
+
+
 def heldout(trainer: Trainer, cfg: RunConfig, logdir: str, ts, best: dict, steps: int,
-            train_wall: float) -> dict:
+            train_wall: float, startup: Optional[dict] = None) -> dict:
   """Scores every seed's best (as exported) and last policy on `heldout_episodes` episodes of a
   key that neither training nor the selecting evaluations use; writes final.json."""
   seeds, n = cfg.train.seeds, cfg.train.heldout_episodes
@@ -276,7 +302,8 @@ def heldout(trainer: Trainer, cfg: RunConfig, logdir: str, ts, best: dict, steps
   best_stats = jax.tree.map(lambda *xs: stack(list(xs)), *[p.obs_stats for p in loaded])
   ev_best = _per_seed(trainer.evaluate(best_params, best_stats, key, n), seeds)
   ev_last = _per_seed(trainer.evaluate(trainer.policy_params(ts), ts.obs_stats, key, n), seeds)
-  final = {"train_wall_s": train_wall, "env_steps_per_seed": steps, "final_episodes": n, "seeds": []}
+  final = {"train_wall_s": train_wall, "env_steps_per_seed": steps, "final_episodes": n,
+           **({"startup_s": startup} if startup else {}), "seeds": []}
   for i in range(seeds):
     final["seeds"].append({**summarize(ev_best[i]), "selected_at_env_steps": int(best["at_env_steps"][i]),
                            "selected_at_wall_s": float(best["at_wall_s"][i]),
