@@ -27,6 +27,7 @@ user's earlier runs.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import inspect
 import json
@@ -86,14 +87,19 @@ def source_digest(objects: Iterable[Any] = ()) -> str:
   return h.hexdigest()
 
 
-def versions() -> dict[str, str]:
+@functools.lru_cache(maxsize=None)  # a scan of every installed distribution; they do not change in a process
+def _versions() -> tuple:
   found = {}
   for dist in metadata.distributions():
     name = (dist.metadata["Name"] or "").lower()
     if name in _DISTRIBUTIONS or name.startswith(_PLUGIN_PREFIXES):
       found[name] = dist.version
   found["python"] = platform.python_version()
-  return dict(sorted(found.items()))
+  return tuple(sorted(found.items()))
+
+
+def versions() -> dict[str, str]:
+  return dict(_versions())
 
 
 def jax_settings() -> dict[str, str]:
