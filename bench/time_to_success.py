@@ -50,7 +50,8 @@ def _define_flags():
   flags.DEFINE_string("out", "", "Also append rows to this results.csv ('' = print only).")
   flags.DEFINE_string("tag", "", "Appended to the benchmark's name (time_to_success/PRESET/ARM/TAG), e.g. "
                       "seed10 for a second set of seeds (--extra=--seed=10).")
-  flags.DEFINE_string("keep", "", "Also copy each start's final.json, eval.csv and train.csv into "
+  flags.DEFINE_string("keep", "", "Also copy each start's final.json, eval.csv and train.csv (and a start.json: "
+                      "cache, budget, seconds from launch to the loop's clock) into "
                       "KEEP/run<i>_<cache>/ ('' = keep nothing: the run folders are temporary).")
 
 
@@ -143,6 +144,8 @@ def main(_):
         os.makedirs(kept, exist_ok=True)
         for name in ("final.json", "eval.csv", "train.csv"):
           shutil.copy(os.path.join(logdir, name), kept)
+        with open(os.path.join(kept, "start.json"), "w") as f:  # what turns the loop's clock into launch time
+          json.dump({"cache": cache, "budget_s": budget, "offset_s": r["offset_s"]}, f)
       held = "held" if r["train_end_s"] <= budget else "EXCEEDED"
       print(f"{cache:>4} cache, budget {budget:.0f} s: training ended {r['train_end_s']:.1f} s after launch "
             f"({held}; imports {r['offset_s']:.1f} s), {r['env_steps']:,} env steps per seed; held-out "

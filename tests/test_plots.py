@@ -98,3 +98,28 @@ def test_a_two_seed_program_draws_its_seeds_evaluated_chunks(tmp_path):
 def test_a_folder_that_is_not_a_run_is_refused_in_one_line(tmp_path):
   with pytest.raises(SystemExit, match="is not a run folder"):
     plot_seeds.load_runs(str(tmp_path / "nope"))
+
+
+def test_time_to_success_curves_are_on_the_launch_clock(tmp_path, capsys):
+  """docs/plot_time_to_success.py: each periodic evaluation is placed at the loop's clock plus
+  the start's offset, the held-out scores at the end of training; a folder that is not a kept
+  start is refused in one line."""
+  from docs import plot_time_to_success as tts_plot
+
+  d = tmp_path / "run1_warm"
+  d.mkdir()
+  (d / "eval.csv").write_text("seed,env_steps,wall_s,success_rate\n0,256000,20.0,0.5\n1,256000,20.0,0.6\n"
+                              "0,512000,30.0,0.9\n1,512000,30.0,0.97\n")
+  (d / "final.json").write_text(json.dumps({"train_wall_s": 50.0, "env_steps_per_seed": 600000,
+                                            "final_episodes": 1000, "seeds": [
+                                                {"success_rate": 0.93, "last": {"success_rate": 0.91}},
+                                                {"success_rate": 0.96, "last": {"success_rate": 0.95}}]}))
+  (d / "start.json").write_text(json.dumps({"cache": "warm", "budget_s": 60.0, "offset_s": 4.0}))
+  s = tts_plot.load_start(str(d))
+  assert s["curves"] == {0: [(24.0, 0.5), (34.0, 0.9)], 1: [(24.0, 0.6), (34.0, 0.97)]}
+  assert s["end_s"] == 54.0 and s["best"] == [0.93, 0.96] and s["last"] == [0.91, 0.95]
+  tts_plot.main([str(d), "--out", str(tmp_path / "t.png")])
+  assert os.path.getsize(tmp_path / "t.png") > 10_000
+  with pytest.raises(SystemExit) as e:
+    tts_plot.load_start(str(tmp_path))
+  assert "no eval.csv, final.json, start.json" in str(e.value) and "\n" not in str(e.value)
