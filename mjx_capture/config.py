@@ -21,7 +21,7 @@ from mjx_capture.task import reward_terms
 from mjx_capture.validation import ConfigError, check, check_nonneg, check_range
 
 __all__ = ["ConfigError", "EnvConfig", "PRESETS", "RandomizationConfig", "RewardConfig", "RunConfig",
-           "SACConfig", "AgentConfig", "SCHEDULING_FIELDS", "TrainConfig", "preset"]
+           "SACConfig", "AgentConfig", "SCHEDULING_FIELDS", "TrainConfig", "UNTRACED_TRAIN_FIELDS", "preset"]
 
 OBS_MODES = ("paper", "rot6d")
 
@@ -318,6 +318,12 @@ def _from_dict(cls, d: Mapping[str, Any]):
 # them (training/loop.py), and programs of one science cell may differ in them
 # (docs/science_table.py). tests/test_config.py checks that they name fields.
 SCHEDULING_FIELDS = frozenset({"checkpoint_every", "keep_checkpoints", "time_limit_s", "devices", "update_unroll"})
+# Train fields that no traced program reads (they steer the Python loop, or only the start
+# state: `seed`), which the program store therefore leaves out of its keys, so that a resume with
+# a larger budget or another seed finds its programs (tests/test_program_store.py checks the
+# lowered chunk does not change with them).
+UNTRACED_TRAIN_FIELDS = frozenset({"seed", "total_steps", "eval_every", "eval_episodes", "heldout_episodes",
+                                   "checkpoint_every", "keep_checkpoints", "time_limit_s"})
 
 
 @dataclasses.dataclass(frozen=True)

@@ -35,7 +35,9 @@ import os
 import pickle
 import platform
 import re
+import site
 import sys
+import sysconfig
 import tempfile
 from dataclasses import dataclass
 from importlib import metadata
@@ -47,9 +49,18 @@ SUFFIX = ".jaxexport"
 MAX_ENTRIES = 32  # the least recently used beyond this are deleted (a chunk is about 0.5-2 MB)
 FOLDER = "programs"  # inside the compilation cache's folder
 
-_DISTRIBUTIONS = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "flax", "optax", "numpy", "ml-dtypes")
-_PLUGIN_PREFIXES = ("jax-cuda", "jax_cuda", "jax-rocm", "jax_rocm", "nvidia-")
-_CONFIG_IGNORED = ("cache", "log", "traceback", "pprint", "dump", "mtls", "explain")
+_DISTRIBUTIONS = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "brax", "flax", "optax", "numpy", "ml-dtypes", "scipy")
+_PLUGIN_PREFIXES = ("jax-cuda", "jax-rocm", "nvidia-")
+# JAX settings that only say where caches, logs and dumps go: everything else may change a
+# program and is in the key.
+_SETTINGS_IGNORED = frozenset({
+    "jax_compilation_cache_dir", "jax_enable_compilation_cache", "jax_compilation_cache_max_size",
+    "jax_compilation_cache_check_contents", "jax_compilation_cache_include_metadata_in_key",
+    "jax_compilation_cache_expect_pgle", "jax_persistent_cache_min_compile_time_secs",
+    "jax_persistent_cache_min_entry_size_bytes", "jax_persistent_cache_enable_xla_caches",
+    "jax_raise_persistent_cache_errors", "jax_explain_cache_misses", "jax_log_compiles", "jax_logging_level",
+    "jax_debug_log_modules", "jax_log_checkpoint_residuals", "jax_traceback_filtering", "jax_pprint_use_color",
+    "jax_dump_ir_to", "jax_dump_ir_modes", "jax_include_debug_info_in_dumps"})
 _PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
 
 
@@ -62,19 +73,41 @@ def _digest(data: bytes) -> str:
   return hashlib.sha256(data).hexdigest()
 
 
+class Unkeyable(ValueError):
+  """A program made from code whose source cannot be read, so that no key can cover it."""
+
+
+def _installed_roots() -> tuple[str, ...]:
+  paths = sysconfig.get_paths()
+  roots = {paths[k] for k in ("stdlib", "platstdlib", "purelib", "platlib") if k in paths}
+  roots.update(site.getsitepackages() + [site.getusersitepackages()])
+  return tuple(os.path.abspath(r) + os.sep for r in roots if r)
+
+
 def _source_files(objects: Iterable[Any]) -> list[str]:
-  """The package's .py files, and the file of every class in the MRO of each of `objects`."""
+  """The package's .py files; every loaded module that is not part of the installed Python or
+  its site-packages (a learner, an env or their helpers from the user's own code); and the file
+  of each class in the MRO of `objects`. A class of `objects` defined where there is no source
+  file (`python -c`, a notebook cell) raises Unkeyable."""
   files = set()
   for root, _, names in os.walk(_PACKAGE_DIR):
     files.update(os.path.join(root, n) for n in names if n.endswith(".py"))
+  installed = _installed_roots()
+  for module in list(sys.modules.values()):
+    path = getattr(module, "__file__", None)
+    if path and path.endswith(".py") and os.path.exists(path) and not os.path.abspath(path).startswith(installed):
+      files.add(os.path.abspath(path))
   for obj in objects:
     for cls in type(obj).__mro__:
+      if cls.__module__ == "builtins":
+        continue
       try:
         path = inspect.getsourcefile(cls)
-      except TypeError:  # builtins
+      except TypeError:
         path = None
-      if path and os.path.exists(path):
-        files.add(os.path.abspath(path))
+      if not path or not os.path.exists(path):
+        raise Unkeyable(f"{cls.__module__}.{cls.__qualname__} has no source file to key its programs on")
+      files.add(os.path.abspath(path))
   return sorted(files)
 
 
@@ -91,7 +124,7 @@ def source_digest(objects: Iterable[Any] = ()) -> str:
 def _versions() -> tuple:
   found = {}
   for dist in metadata.distributions():
-    name = (dist.metadata["Name"] or "").lower()
+    name = re.sub(r"[-_.]+", "-", (dist.metadata["Name"] or "").lower())  # PEP 503: ml_dtypes is ml-dtypes
     if name in _DISTRIBUTIONS or name.startswith(_PLUGIN_PREFIXES):
       found[name] = dist.version
   found["python"] = platform.python_version()
@@ -105,7 +138,7 @@ def versions() -> dict[str, str]:
 def jax_settings() -> dict[str, str]:
   import jax
 
-  values = {k: repr(v) for k, v in jax.config.values.items() if not any(s in k for s in _CONFIG_IGNORED)}
+  values = {k: repr(v) for k, v in jax.config.values.items() if k not in _SETTINGS_IGNORED}
   return {**dict(sorted(values.items())), "XLA_FLAGS": os.environ.get("XLA_FLAGS", "")}
 
 
@@ -159,15 +192,29 @@ class StoredProgram:
   exported: Any  # jax.export.Exported of the flattened function
   out_tree: Any  # jax.tree_util.PyTreeDef of its outputs
 
-  def compile(self, args: Sequence[Any], donate: bool = False) -> Callable:
-    """The program, compiled (through JAX's cache) for `args`, as a function of the same
-    arguments that returns the outputs' tree. A call with another argument tree raises TypeError."""
+  def lower(self, args: Sequence[Any], donate: bool = False) -> "LoweredProgram":
+    """The program wrapped in a one-call jit and lowered for `args` (no trace of its body:
+    this is quick, and in the caller's thread); `.compile()` may run in another."""
     import jax
 
     leaves, in_tree = jax.tree.flatten(args)
     call = jax.jit(self.exported.call, donate_argnums=tuple(range(len(leaves))) if donate else ())
-    compiled = call.lower(*leaves).compile()
-    out_tree = self.out_tree
+    return LoweredProgram(call.lower(*leaves), in_tree, self.out_tree)
+
+
+@dataclass(frozen=True)
+class LoweredProgram:
+  lowered: Any  # jax.stages.Lowered
+  in_tree: Any
+  out_tree: Any
+
+  def compile(self) -> Callable:
+    """Compiled (through JAX's cache) as a function of the original arguments that returns the
+    outputs' tree. A call with another argument tree raises TypeError, as one with other shapes
+    does (jax.stages.Compiled)."""
+    import jax
+
+    compiled, in_tree, out_tree = self.lowered.compile(), self.in_tree, self.out_tree
 
     def run(*call_args):
       call_leaves, tree = jax.tree.flatten(call_args)
@@ -196,6 +243,32 @@ def export(fn: Callable, args: Sequence[Any]) -> StoredProgram:
   except ImportError:  # no flatbuffers: the program runs, and `save` says it cannot be stored
     pass
   return StoredProgram(exported, out_trees[-1])
+
+
+def find_or_export(store: "ProgramStore", key: Callable[[], ProgramKey], fn: Callable,
+                   args: Sequence[Any]) -> Optional[StoredProgram]:
+  """The program `fn(*args)` from `store` under `key()`, or traced, exported and stored there;
+  None (with a warning) where it cannot be keyed or exported (a host callback, say): the caller
+  then traces it with plain jit, as without a store."""
+  try:
+    k = key()
+  except Unkeyable as e:
+    warn(f"{e}; traced on every start")
+    return None
+  program = store.load(k)
+  if program is None:
+    try:
+      program = export(fn, args)
+    except Exception as e:  # noqa: BLE001 - what jit runs, jax.export may refuse
+      warn(f"{k.name} cannot be exported ({type(e).__name__}: {str(e).splitlines()[0][:200] if str(e) else ''}); "
+           "traced on every start")
+      return None
+    store.save(k, program)
+  return program
+
+
+def warn(message: str) -> None:
+  print(f"warning: program store: {message}", file=sys.stderr)
 
 
 class ProgramStore:
@@ -299,4 +372,4 @@ class ProgramStore:
 
   @staticmethod
   def _warn(message: str) -> None:
-    print(f"warning: program store: {message}", file=sys.stderr)
+    warn(message)

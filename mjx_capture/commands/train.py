@@ -43,7 +43,8 @@ def define_flags() -> None:
                     "numbers); --compile_ahead=false compiles each when it is first called.")
   flags.DEFINE_bool("store_programs", True, "Keep the traced training and evaluation programs in the "
                     "compilation cache's programs/ folder, so that a later start finds them without tracing "
-                    "(mjx_capture/program_store.py); off with --compile_cache= or --store_programs=false.")
+                    "(mjx_capture/program_store.py; runs on one device); off with --compile_cache= or "
+                    "--store_programs=false.")
   flags.DEFINE_bool("distributed", False, "Call jax.distributed.initialize() first: one process per host of a "
                     "multi-host run (coordinator from the cluster's environment, e.g. SLURM).")
 

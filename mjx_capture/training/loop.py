@@ -158,7 +158,7 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
   start_steps = steps_of(ts)
   if resume and start_steps >= tc.total_steps:
     raise RunError(f"{logdir} finished at {start_steps:,} env steps: raise --total_steps to train it further")
-  store = ProgramStore(programs) if programs else None
+  store = ProgramStore(programs) if programs and tc.devices == 1 else None  # one device (program_store.py)
   trainer.prepare(ts, [tc.eval_episodes, tc.heldout_episodes] if compile_ahead and max_chunks is None else [],
                   store=store)
   startup.mark("programs")
@@ -273,8 +273,9 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
 
 class Startup:
   """Where a run's start-up goes, from the loop's clock: each mark is the seconds since the
-  previous one (env and trainer built with `init`; `programs`: traced or taken from the store,
-  compiled or loaded from JAX's cache; `first_chunk` the first chunk's own run)."""
+  previous one (env and trainer built with `init`; `programs`: the chunk traced or taken from
+  the store, and with a store compiled or loaded from JAX's cache too; `first_chunk`: the first
+  chunk's run, and without a store its compile as well, which jit does at the first call)."""
 
   def __init__(self, t0: float):
     self.last, self.seconds = t0, {}

@@ -11,7 +11,6 @@ with `cfg.train.devices > 1` the one-seed program is sharded over a device mesh 
 from __future__ import annotations
 
 import functools
-import sys
 import threading
 from concurrent.futures import Future
 from typing import Any, Optional, Sequence
@@ -23,7 +22,7 @@ from jax.sharding import Mesh
 
 from mjx_capture import agents, program_store
 from mjx_capture.agents import normalization, replay
-from mjx_capture.config import RunConfig
+from mjx_capture.config import UNTRACED_TRAIN_FIELDS, RunConfig
 from mjx_capture.program_store import ProgramKey, ProgramStore
 from mjx_capture.task import observation, scripted
 from mjx_capture.task import scene as scene_lib
@@ -166,8 +165,10 @@ class Trainer:
     if run is not None:
       try:
         return run(policy_params, obs_stats, key, self.touch_gains)
-      except TypeError:  # other arguments than the run's own (a loaded policy): jit compiles them
-        pass
+      except TypeError as e:  # arguments unlike the run's own: jit traces its own, from now on
+        program_store.warn(f"the stored evaluation does not fit these arguments ({str(e).splitlines()[0]}); "
+                           "tracing it")
+        del self._eval_run[num_episodes]
     return self._evaluate(policy_params, obs_stats, key, num_episodes, self.touch_gains)
 
   def prepare(self, ts: TrainerState, episode_counts: Sequence[int] = (),
@@ -184,36 +185,36 @@ class Trainer:
 
     With a `store` (program_store.py; one device) each program is first looked up there by
     what it is built from: a hit is not traced at all, a miss is traced, exported and stored.
-    `run_chunk` and `evaluate` then call these programs, compiled through JAX's cache. Returns
-    None then."""
+    `run_chunk` and `evaluate` then call these programs, compiled through JAX's cache; a program
+    the store cannot hold is traced as without one."""
     jax.clear_caches()
-    if store is None or self.mesh is not None:
-      lowered = self.train_chunk.lower(ts)
-      if episode_counts:
-        self.compile_evaluations(ts, episode_counts)
-      return lowered
-    chunk = self.stored_program(store, "train_chunk", self.train_chunk, (ts,))
+    if store is not None and self.mesh is None:
+      chunk = program_store.find_or_export(store, lambda: self.program_key("train_chunk", (ts,)),
+                                           self.train_chunk, (ts,))
+      if chunk is not None:
+        lowered = chunk.lower((ts,), donate=True)
+        if episode_counts:
+          self.compile_evaluations(ts, episode_counts, store)
+        self._chunk_run = lowered.compile()
+        return lowered.lowered
+    lowered = self.train_chunk.lower(ts)
     if episode_counts:
-      self.compile_evaluations(ts, episode_counts, store)
-    self._chunk_run = chunk.compile((ts,), donate=True)
-    return None
+      self.compile_evaluations(ts, episode_counts, store if self.mesh is None else None)
+    return lowered
 
   def program_key(self, name: str, args: Sequence[Any], static: Any = None) -> ProgramKey:
-    """The store's key of this trainer's program `name` called with `args` (program_store.py)."""
+    """The store's key of this trainer's program `name` called with `args` (program_store.py):
+    the run's config less the fields no program reads (config.UNTRACED_TRAIN_FIELDS), the env's
+    own config and compiled model, and the code of env and learner."""
     if self._model_bytes is None:
       mj_model = getattr(getattr(self.env, "scene", None), "mj_model", None)
       self._model_bytes = b"" if mj_model is None else scene_lib.model_bytes(mj_model)
-    return ProgramKey.of(name, args, config=self.cfg.to_dict(), model_bytes=self._model_bytes,
+    config = self.cfg.to_dict()
+    config["train"] = {k: v for k, v in config["train"].items() if k not in UNTRACED_TRAIN_FIELDS}
+    env_cfg = getattr(self.env, "cfg", None)
+    config["env_built_from"] = env_cfg.to_dict() if hasattr(env_cfg, "to_dict") else repr(env_cfg)
+    return ProgramKey.of(name, args, config=config, model_bytes=self._model_bytes,
                          code_objects=(self.env, self.agent), static=static)
-
-  def stored_program(self, store: ProgramStore, name: str, fn, args: Sequence[Any], static: Any = None):
-    """Program `name` (`fn(*args)`) from `store`, or traced, exported and stored there."""
-    key = self.program_key(name, args, static)
-    program = store.load(key)
-    if program is None:
-      program = program_store.export(fn, args)
-      store.save(key, program)
-    return program
 
   def run_chunk(self, ts: TrainerState):
     """`train_chunk(ts)`, through the stored program `prepare` compiled where it did."""
@@ -221,8 +222,7 @@ class Trainer:
       try:
         return self._chunk_run(ts)
       except TypeError as e:  # a state unlike the one it was stored for: jit traces its own
-        print(f"warning: program store: the stored chunk does not fit this state ({str(e).splitlines()[0]})",
-              file=sys.stderr)
+        program_store.warn(f"the stored chunk does not fit this state ({str(e).splitlines()[0]}); tracing it")
         self._chunk_run = None
     return self.train_chunk(ts)
 
@@ -235,29 +235,28 @@ class Trainer:
     are traced here, from `ts` before a chunk donates it, in the caller's thread, and only compiled
     in the background: two threads tracing at once fill JAX's trace caches in an order that varies
     from run to run, and with it the lowered text, which is the persistent cache's key. With a
-    `store`, each program is taken from it or exported to it here (prepare), and compiled in the
-    background; `evaluate` calls that."""
+    `store`, each program is taken from it or exported to it here, and its wrapper lowered here
+    too (prepare); `evaluate` calls what the background compiles."""
     args = (self.policy_params(ts), ts.obs_stats, jax.random.PRNGKey(0))
     counts = [n for n in dict.fromkeys(episode_counts) if n > 0 and n not in self._eval_ready]
     futures = {n: Future() for n in counts}
-    prepared = {}
+    lowered = {}  # episode count -> (a jax.stages.Lowered or a LoweredProgram, which it is)
     for n in counts:
       try:
-        if store is None:
-          prepared[n] = self._evaluate.lower(*args, n, self.touch_gains)
-        else:
-          fn = functools.partial(self._eval_with_count, n)
-          prepared[n] = self.stored_program(store, "evaluate", fn, (*args, self.touch_gains), static=n)
+        program = None if store is None else program_store.find_or_export(
+            store, lambda n=n: self.program_key("evaluate", (*args, self.touch_gains), static=n),
+            functools.partial(self._eval_with_count, n), (*args, self.touch_gains))
+        lowered[n] = (self._evaluate.lower(*args, n, self.touch_gains), False) if program is None else (
+            program.lower((*args, self.touch_gains)), True)
       except Exception as e:  # noqa: BLE001 - handed to the caller through the future
         futures[n].set_exception(e)
 
     def work():
-      for n, ready in prepared.items():
+      for n, (low, stored) in lowered.items():
         try:
-          if store is None:
-            ready.compile()
-          else:
-            self._eval_run[n] = ready.compile((*args, self.touch_gains))
+          compiled = low.compile()
+          if stored:
+            self._eval_run[n] = compiled
           futures[n].set_result(None)
         except BaseException as e:  # noqa: BLE001 - handed to the caller through the future
           futures[n].set_exception(e)
