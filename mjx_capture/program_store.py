@@ -9,15 +9,20 @@ deserializes it, wraps it in a one-call jit, which lowers at once, and gets the 
 JAX's cache: no Python trace of the env or the learner at all. The numbers are those of the
 plain jit (tests/test_program_store.py compares every output bitwise).
 
-What a key covers (`ProgramKey`): the program's name and its static arguments; the run's whole
-configuration; the compiled MuJoCo model (its MJB bytes, so scene file, includes and patches);
-the source of the mjx_capture package and of the modules defining the classes the program is
-made from (a learner or env registered from elsewhere); the arguments' tree, shapes, dtypes,
-weak types and shardings; JAX's configuration (precision, x64, PRNG, ...), $XLA_FLAGS, the
-versions of jax, jaxlib, its plugins, mujoco, flax, optax and numpy, the Python version; and the
-devices. What it cannot see is a change to an installed package that keeps its version (an
-edited site-packages): `--compile_cache=` turns this store off with JAX's cache, and deleting
-its folder (`programs/` inside the cache folder) empties it.
+What a key covers (`ProgramKey`): the program's name and its static arguments; the run's
+configuration (less the fields no program reads, config.UNTRACED_TRAIN_FIELDS) and the env's
+own; the compiled MuJoCo model (its MJB bytes, so scene file, includes and patches); the source
+of the mjx_capture package, of every loaded module outside the installed Python and its
+site-packages (a learner, env or helper from the user's own code) and of the classes the
+program is made from (one without a source file, as `python -c` or a notebook defines, is not
+stored); the arguments' tree, shapes, dtypes, weak types and shardings; JAX's settings but those
+that only place caches, logs and dumps; $XLA_FLAGS; the versions of jax, jaxlib and its plugins,
+mujoco, mujoco-mjx, brax, flax, optax, numpy, scipy and ml-dtypes, and Python's; and the
+devices. What it cannot see is an edit of an installed package that keeps its version:
+`--store_programs=false` (or `--compile_cache=`, which turns JAX's cache off too) bypasses the
+store, and deleting its folder (`programs/` inside the cache folder) empties it. A program that
+jax.export refuses (host callbacks) is traced on every start, as without a store; the store
+serves runs on one device.
 
 A file is checked against the SHA-256 it carries before it is read; a corrupt, truncated or
 unloadable entry is deleted with a one-line warning and traced again. The output tree travels
