@@ -82,4 +82,7 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-  sys.exit(main())
+  sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+  from mjx_capture import cli
+  with cli.reader_may_stop_early():
+    main()
