@@ -188,7 +188,8 @@ class Trainer:
     `run_chunk` and `evaluate` then call these programs, compiled through JAX's cache; a program
     the store cannot hold is traced as without one."""
     jax.clear_caches()
-    if store is not None and self.mesh is None:
+    store = store if self.mesh is None else None  # the store serves one device (program_store.py)
+    if store is not None:
       chunk = program_store.find_or_export(store, lambda: self.program_key("train_chunk", (ts,)),
                                            self.train_chunk, (ts,))
       if chunk is not None:
@@ -199,7 +200,7 @@ class Trainer:
         return lowered.lowered
     lowered = self.train_chunk.lower(ts)
     if episode_counts:
-      self.compile_evaluations(ts, episode_counts, store if self.mesh is None else None)
+      self.compile_evaluations(ts, episode_counts, store)
     return lowered
 
   def program_key(self, name: str, args: Sequence[Any], static: Any = None) -> ProgramKey:
