@@ -323,7 +323,10 @@ SCHEDULING_FIELDS = frozenset({"checkpoint_every", "keep_checkpoints", "time_lim
 # a larger budget or another seed finds its programs (tests/test_program_store.py checks the
 # lowered chunk does not change with them).
 UNTRACED_TRAIN_FIELDS = frozenset({"seed", "total_steps", "eval_every", "eval_episodes", "heldout_episodes",
-                                   "checkpoint_every", "keep_checkpoints", "time_limit_s"})
+                                   "checkpoint_every", "keep_checkpoints", "time_limit_s", "select_on"})
+# The periodic evaluation's scores that TrainConfig.select_on may pick the exported policy by
+# (keys of training/evaluation.py's summary).
+SELECTION_METRICS = ("success_rate", "clean_success_rate")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -342,6 +345,11 @@ class TrainConfig:
   """Env steps between deterministic evaluations (0 = only at the end)."""
   eval_episodes: int = 256
   """Randomised episodes per evaluation (a separate key stream from training)."""
+  select_on: str = dataclasses.field(default="success_rate", metadata={"choices": SELECTION_METRICS})
+  """The periodic evaluations' score that picks the exported policy_best/ (ties: the later one):
+  `success_rate`, the paper's success; or `clean_success_rate`, episodes that succeed with a
+  peak touch force below 10 N (issue 15's clean captures), so that a policy that captures as
+  often but pushes the target harder is not the one shipped. What is learned is the same."""
   checkpoint_every: int = 1_000_000
   """Env steps between checkpoints (also written at the end and on Ctrl-C)."""
   keep_checkpoints: int = 3
@@ -380,6 +388,8 @@ class TrainConfig:
     check(self.iters_per_chunk >= 1, "iters_per_chunk must be >= 1")
     check(self.eval_every >= 0, "eval_every must be >= 0")
     check(self.eval_episodes >= 1, "eval_episodes must be >= 1")
+    check(self.select_on in SELECTION_METRICS,
+          f"select_on must be one of {', '.join(SELECTION_METRICS)}, got {self.select_on!r}")
     check(self.checkpoint_every >= 0, "checkpoint_every must be >= 0")
     check(self.keep_checkpoints >= 1, "keep_checkpoints must be >= 1")
     check(self.time_limit_s >= 0, "time_limit_s must be >= 0")

@@ -168,7 +168,7 @@ def load_policy(directory: str) -> LoadedPolicy:
 def best_policy_dir(path: str) -> str:
   """`path` itself if it is a policy folder; for a run folder, its best policy: policy_best/,
   or among a multi-seed run's seed<i>/policy_best/ the one whose selecting evaluation scored
-  highest (ties: the lowest seed)."""
+  highest on the run's TrainConfig.select_on (ties: the lowest seed)."""
   if all(os.path.isfile(os.path.join(path, f)) for f in POLICY_FILES):
     return path
   if not os.path.isdir(path):
@@ -185,8 +185,11 @@ def best_policy_dir(path: str) -> str:
     if name.startswith("seed") and not name.endswith("_final") and os.path.isfile(os.path.join(cand, "policy.json")):
       try:
         with open(os.path.join(cand, "policy.json")) as f:
-          score = float(json.load(f).get("eval", {}).get("success_rate", -1.0))
-      except (OSError, ValueError, AttributeError):
+          meta = json.load(f)
+        # The score the run selected its policies on (TrainConfig.select_on).
+        metric = meta.get("train_config", {}).get("select_on", "success_rate")
+        score = float(meta.get("eval", {}).get(metric, -1.0))
+      except (OSError, ValueError, AttributeError, TypeError):
         continue
       if score > best_score:
         best, best_score = cand, score

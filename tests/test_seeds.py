@@ -123,6 +123,14 @@ def test_multi_seed_run_logs_exports_resumes_and_scores_held_out(tmp_path):
   metrics = {(b, m) for b, _, m, _ in rows}
   assert ("learning/tiny_blind_seed1", "first_eval_ge_0_env_steps") in metrics
   assert ("learning/tiny_2seeds", "env_steps_per_s_all_seeds_median_chunk") in metrics and len(rows) == 2 * 6 + 3
+  # Each seed's policy_best is its last evaluation of the highest success (TrainConfig.select_on's default).
+  with open(os.path.join(full, "eval.csv")) as f:
+    evals = list(csv.DictReader(f))
+  for i, s in enumerate(final["seeds"]):
+    mine = [(float(r["success_rate"]), int(r["env_steps"])) for r in evals if r["seed"] == str(i)]
+    top = max(v for v, _ in mine)
+    assert s["selected_on"] == "success_rate" and s["selection_eval_score"] == s["selection_eval_success"] == top
+    assert s["selected_at_env_steps"] == max(n for v, n in mine if v == top)
   # The run folder stands for its best seed's best policy.
   best = max(range(2), key=lambda i: (final["seeds"][i]["selection_eval_success"], -i))
   assert policy_lib.best_policy_dir(full) == os.path.join(full, f"seed{best}", "policy_best")

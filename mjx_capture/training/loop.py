@@ -31,6 +31,7 @@ from mjx_capture.training import checkpoint
 from mjx_capture.training.evaluation import heldout_seed, selection_seed, summarize
 from mjx_capture.training.logging import CsvLog, Progress, TensorBoard, fmt_time
 from mjx_capture.training.run_lock import FolderInUse, RunLock
+from mjx_capture.training.selection import Selection
 from mjx_capture.training.trainer import Trainer
 
 # Train fields that may change between a run and its resumption: the budget, the evaluations and
@@ -141,18 +142,12 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
   if trainer.memory_warning:
     prog.note(trainer.memory_warning)
   exclude = () if tc.checkpoint_buffer else ("buffer",)
-  best = {"best_success": [-1.0] * seeds, "at_env_steps": [0] * seeds, "at_wall_s": [0.0] * seeds,
-          "wall_s": 0.0}  # wall_s: the run's wall-clock at its last checkpoint, carried over resumes
+  best = Selection(tc.select_on, seeds)
   best_path = os.path.join(ckpt_dir, "best.json")
   if resume:
     ts, _ = checkpoint.restore(ckpt_dir, ts)
-    if os.path.exists(best_path):
-      with open(best_path) as f:
-        saved = json.load(f)
-      for k in best:  # one seed's sidecar holds scalars
-        v = saved.get(k, best[k])
-        best[k] = float(v) if k == "wall_s" else list(v) if isinstance(v, list) else [v]
-    t_start -= best["wall_s"]
+    best.load(best_path)
+    t_start -= best.wall_s
     prog.note(f"resumed from checkpoint at {int(np.max(ts.env_steps)):,} env steps")
   steps_of = lambda ts: int(np.max(jax.device_get(ts.env_steps)))  # every seed steps in lockstep
   start_steps = steps_of(ts)
@@ -196,20 +191,14 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
              "success_ci_low": summary["success_ci95"][0], "success_ci_high": summary["success_ci95"][1]}
       eval_log.write(row)
       tb.write(tag(i, "eval"), steps, row)
-      if summary["success_rate"] >= best["best_success"][i]:
-        best["best_success"][i] = summary["success_rate"]
-        best["at_env_steps"][i], best["at_wall_s"][i] = steps, now - t_start
+      if best.offer(i, summary, steps, now - t_start):
         export("policy_best", i, params[i], stats[i], steps, summary)
     return summaries
 
   def save(ts):
-    best["wall_s"] = time.perf_counter() - t_start
+    best.wall_s = time.perf_counter() - t_start
     checkpoint.save(ckpt_dir, steps_of(ts), ts, cfg.to_dict(), keep=tc.keep_checkpoints, exclude=exclude)
-    # The best scores travel in a sidecar so the orbax items stay pure state.
-    tmp = best_path + ".tmp"
-    with open(tmp, "w") as f:
-      json.dump(best if seeds > 1 else {k: v if k == "wall_s" else v[0] for k, v in best.items()}, f)
-    os.replace(tmp, best_path)
+    best.save(best_path)
 
   last_eval_at = start_steps if resume else -1
   last_ckpt_at = start_steps
@@ -267,7 +256,8 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
     prog.note(f"done{f' (seed {i})' if seeds > 1 else ''}: {steps:,} env steps in {fmt_time(train_wall)}; "
               f"final eval success {s['success_rate']:.3f} "
               f"(95% CI {s['success_ci95'][0]:.3f}-{s['success_ci95'][1]:.3f}, "
-              f"{s['episodes']} episodes); best {best['best_success'][i]:.3f}")
+              f"{s['episodes']} episodes); best {best.best_success[i]:.3f}"
+              + (f" (selected on {tc.select_on}: {best.best_score[i]:.3f})" if tc.select_on != "success_rate" else ""))
   return summaries
 
 
@@ -291,7 +281,7 @@ class Startup:
             + found + f"; {sum(self.seconds.values()):.1f} s in all")
 
 
-def heldout(trainer: Trainer, cfg: RunConfig, logdir: str, ts, best: dict, steps: int,
+def heldout(trainer: Trainer, cfg: RunConfig, logdir: str, ts, best: Selection, steps: int,
             train_wall: float, startup: Optional[dict] = None) -> dict:
   """Scores every seed's best (as exported) and last policy on `heldout_episodes` episodes of a
   key that neither training nor the selecting evaluations use; writes final.json."""
@@ -306,9 +296,11 @@ def heldout(trainer: Trainer, cfg: RunConfig, logdir: str, ts, best: dict, steps
   final = {"train_wall_s": train_wall, "env_steps_per_seed": steps, "final_episodes": n,
            **({"startup_s": startup} if startup else {}), "seeds": []}
   for i in range(seeds):
-    final["seeds"].append({**summarize(ev_best[i]), "selected_at_env_steps": int(best["at_env_steps"][i]),
-                           "selected_at_wall_s": float(best["at_wall_s"][i]),
-                           "selection_eval_success": float(best["best_success"][i]),
+    final["seeds"].append({**summarize(ev_best[i]), "selected_at_env_steps": int(best.at_env_steps[i]),
+                           "selected_at_wall_s": float(best.at_wall_s[i]),
+                           "selection_eval_success": float(best.best_success[i]),
+                           "selected_on": best.metric,
+                           "selection_eval_score": float(best.best_score[i]),
                            "last": summarize(ev_last[i])})
   with open(os.path.join(logdir, "final.json"), "w") as f:
     json.dump(final, f, indent=2)
