@@ -48,6 +48,9 @@ def _define_flags():
   flags.DEFINE_integer("eval_every", 2_000_000, "Env steps (per seed) between evaluations.")
   flags.DEFINE_integer("eval_episodes", 256, "Episodes per seed in periodic evaluations.")
   flags.DEFINE_integer("final_episodes", 1000, "Episodes per seed in the final evaluation.")
+  from mjx_capture.config import SELECTION_METRICS
+  flags.DEFINE_enum("select_on", SELECTION_METRICS[0], list(SELECTION_METRICS),
+                    "The periodic evaluations' score that picks each seed's policy_best (TrainConfig.select_on).")
   flags.DEFINE_float("threshold", 0.91, "Success rate whose first crossing (periodic eval) is reported.")
   flags.DEFINE_integer("batch_size", None, "SAC minibatch (default: the preset's).")
   flags.DEFINE_float("utd", None, "Updates per env transition (default: the preset's).")
@@ -85,6 +88,9 @@ def result_rows(out: str, name: str, num_envs: int) -> list:
              (b, num_envs, f"last_success_rate_{ep}ep_heldout", s["last"]["success_rate"]),
              (b, num_envs, "best_selected_at_wall_s", round(s["selected_at_wall_s"], 1)),
              (b, num_envs, "best_selected_at_env_steps", s["selected_at_env_steps"])]
+    if "clean_success_rate" in s:  # issue 15's clean captures (peak touch < 10 N)
+      rows += [(b, num_envs, f"best_clean_success_rate_{ep}ep_heldout", s["clean_success_rate"]),
+               (b, num_envs, f"last_clean_success_rate_{ep}ep_heldout", s["last"]["clean_success_rate"])]
     if s["threshold_wall_s"] is not None:
       t = f"{final['threshold']:g}"
       rows += [(b, num_envs, f"first_eval_ge_{t}_wall_s", round(s["threshold_wall_s"], 1)),
@@ -149,7 +155,7 @@ def main(_):
   train = {k: getattr(FLAGS, k) for k in ("num_envs", "total_steps") if getattr(FLAGS, k)}
   train.update(seeds=FLAGS.seeds, seed=FLAGS.seed, time_limit_s=FLAGS.time_limit_s,
                blind_touch_seeds=FLAGS.blind_touch_seeds,
-               eval_every=FLAGS.eval_every, eval_episodes=FLAGS.eval_episodes,
+               eval_every=FLAGS.eval_every, eval_episodes=FLAGS.eval_episodes, select_on=FLAGS.select_on,
                heldout_episodes=FLAGS.final_episodes)
   if FLAGS.checkpoint_every is not None:
     train["checkpoint_every"] = FLAGS.checkpoint_every

@@ -122,7 +122,8 @@ def test_multi_seed_run_logs_exports_resumes_and_scores_held_out(tmp_path):
   rows = train_seeds.result_rows(full, "learning/tiny", 4)
   metrics = {(b, m) for b, _, m, _ in rows}
   assert ("learning/tiny_blind_seed1", "first_eval_ge_0_env_steps") in metrics
-  assert ("learning/tiny_2seeds", "env_steps_per_s_all_seeds_median_chunk") in metrics and len(rows) == 2 * 6 + 3
+  assert ("learning/tiny_2seeds", "env_steps_per_s_all_seeds_median_chunk") in metrics
+  assert ("learning/tiny_seed0", "best_clean_success_rate_6ep_heldout") in metrics and len(rows) == 2 * 8 + 3
   # Each seed's policy_best is its last evaluation of the highest success (TrainConfig.select_on's default).
   with open(os.path.join(full, "eval.csv")) as f:
     evals = list(csv.DictReader(f))

@@ -11,11 +11,11 @@ from mjx_capture.training import evaluation
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EPISODES, SEED = 64, 0
-# The documented rate is the policy's own held-out evaluation (policy.json: 2000 episodes for the
-# tactile policy, 1000 for the non-tactile one). Over 64 episodes the rate has a binomial standard
-# deviation of sqrt(p (1 - p) / 64): 0.021 at p = 0.972 (the tactile policy), 0.029 at p = 0.942
-# (the non-tactile one); 0.10, 3.5 to 4.8 of them, leaves room for the CPU's numerics differing
-# from the GPU's.
+# The documented rate is the policy's own held-out evaluation (policy.json: 2000 episodes each;
+# the tactile policy's on the H100, the non-tactile one's, a blind-arm policy written as 39-D, on
+# the CPU). Over 64 episodes the rate has a binomial standard deviation of sqrt(p (1 - p) / 64):
+# 0.021 at p = 0.972 (tactile), 0.017 at p = 0.982 (non-tactile); 0.10, 4.8 to 6 of them, leaves
+# room for the CPU's numerics differing from the GPU's.
 MARGIN = 0.10
 
 
