@@ -9,16 +9,15 @@ function, since the non-tactile observation is the tactile one without its trail
 (task/observation.py). So the blind arm of a study can ship as `policies/no_tactile` and be
 loaded by any tool that expects a 39-D policy.
 
-  python -m mjx_capture.blind_policy SRC DST [--episodes=2000 --seed=0]
-
-writes DST and scores it on --episodes episodes (eval.py's; 0 = not scored), which its
-policy.json keeps as `eval`, with the source's own evaluation as `source_eval`.
+The command is `python -m mjx_capture.commands.blind_policy --policy=SRC --out=DST
+[--episodes=2000 --seed=0]` (mjx_capture/commands/blind_policy.py).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import sys
+import os
+import tempfile
 
 import jax
 import numpy as np
@@ -79,7 +78,8 @@ def strip_touch(src: policy_lib.LoadedPolicy) -> tuple:
 
   stats = normalization.RunningStats(np.asarray(src.obs_stats.mean)[:n_blind],
                                      np.asarray(src.obs_stats.var)[:n_blind], src.obs_stats.count)
-  blind_env = dataclasses.replace(env_cfg, tactile=False, touch_per_link=False)
+  # A touch trace and per-link touch only shape the touch entries, which are gone.
+  blind_env = dataclasses.replace(env_cfg, tactile=False, touch_per_link=False, touch_trace_decay=0.0)
   extra = {k: v for k, v in meta.items() if k not in _DERIVED}
   return rebuilt(params, ()), stats, blind_env, extra
 
@@ -89,55 +89,39 @@ _DERIVED = frozenset({"format", "obs_size", "tactile", "obs_mode", "obs_layout",
                       "touch_input_gain", "eval"})
 
 
-def convert(src_dir: str, dst_dir: str, episodes: int = 0, seed: int = 0) -> dict:
-  """Writes the non-tactile policy of the blind-arm policy in `src_dir` to `dst_dir`; with
-  `episodes`, scores it (and keeps the summary in its policy.json). Returns its metadata."""
-  from mjx_capture.training import evaluation
+def _check_destination(src_dir: str, dst_dir: str) -> None:
+  """An export replaces its folder whole: refuse a destination that is the source, or a folder
+  that is not a policy (a run folder, results/, the working directory)."""
+  if os.path.realpath(src_dir) == os.path.realpath(dst_dir):
+    raise CheckpointError(f"the destination {dst_dir} is the source policy: write the 39-D policy elsewhere")
+  if os.path.exists(dst_dir) and not (os.path.isdir(dst_dir) and all(
+      os.path.isfile(os.path.join(dst_dir, f)) for f in policy_lib.POLICY_FILES)):
+    raise CheckpointError(f"{dst_dir} exists and is not a policy folder (policy.json + actor.msgpack); "
+                          "it would be replaced whole: give a new folder or a policy to overwrite")
 
+
+def convert(src_dir: str, dst_dir: str, episodes: int = 0, seed: int = 0, command: str = "") -> dict:
+  """Writes the non-tactile policy of the blind-arm policy in `src_dir` to `dst_dir` (a new
+  folder, or a policy folder it replaces); with `episodes`, scores it on that many episodes of
+  eval.py's (`seed`) and keeps the summary as its policy.json's `eval`. Returns its metadata."""
+  if episodes < 0:
+    raise ValueError(f"episodes must be >= 0, got {episodes}")
+  _check_destination(src_dir, dst_dir)
   src = policy_lib.load_policy(src_dir)
   params, stats, env_cfg, extra = strip_touch(src)
   extra.update({"source_eval": src.meta.get("eval"),
-                "converted_from": {"policy": src_dir,
-                                   "command": f"python -m mjx_capture.blind_policy {src_dir} {dst_dir}"
-                                              + (f" --episodes={episodes} --seed={seed}" if episodes else ""),
+                "converted_from": {"policy": src_dir, "command": command,
                                    "how": "the blind-arm policy's touch input dropped: the same function "
-                                          "of the non-tactile observation"}})
-  policy_lib.export_policy(dst_dir, params, stats, env_cfg, {}, src.obs_norm, extra)
-  if episodes:
-    out = policy_lib.load_policy(dst_dir)
-    per_ep, _ = evaluation.evaluate_policy(out, out.env_cfg, episodes, seed)
+                                          "of the non-tactile observation; the fields around this one are "
+                                          "the source's training provenance"}})
+  if episodes:  # scored as loaded from disk, from a scratch copy, so DST is written once, complete
+    from mjx_capture.training import evaluation
+
+    with tempfile.TemporaryDirectory(prefix=".blind_policy.") as scratch:
+      policy_lib.export_policy(os.path.join(scratch, "policy"), params, stats, env_cfg, {}, src.obs_norm, extra)
+      scored = policy_lib.load_policy(os.path.join(scratch, "policy"))
+      per_ep, _ = evaluation.evaluate_policy(scored, scored.env_cfg, episodes, seed)
     extra["eval"] = {**evaluation.summarize(per_ep), "seed": seed}
-    policy_lib.export_policy(dst_dir, params, stats, env_cfg, {}, src.obs_norm, extra)
+  policy_lib.export_policy(dst_dir, params, stats, env_cfg, {}, src.obs_norm, extra)
   return policy_lib.load_policy(dst_dir).meta
 
-
-def main(argv: list[str]) -> int:
-  from mjx_capture import cli
-
-  args = [a for a in argv if not a.startswith("--")]
-  opts = dict(a[2:].split("=", 1) for a in argv if a.startswith("--") and "=" in a)
-  bad = [a for a in argv if a.startswith("--") and ("=" not in a or a[2:].split("=")[0] not in ("episodes", "seed"))]
-  if len(args) != 2 or bad:
-    cli.fail("usage: python -m mjx_capture.blind_policy SRC DST [--episodes=N --seed=S]", "blind_policy")
-  try:
-    episodes, seed = int(opts.get("episodes", 0)), int(opts.get("seed", 0))
-  except ValueError:
-    cli.fail("--episodes and --seed take integers", "blind_policy")
-  try:
-    meta = convert(args[0], args[1], episodes, seed)
-  except CheckpointError as e:
-    cli.fail(str(e), "blind_policy")
-  line = f"wrote {args[1]}: {meta['obs_size']}-D non-tactile policy"
-  if "eval" in meta:
-    s = meta["eval"]
-    line += (f"; success {s['success_rate']:.3f} (95% CI {s['success_ci95'][0]:.3f}-{s['success_ci95'][1]:.3f}) "
-             f"on {s['episodes']} episodes (seed {seed}), clean {s.get('clean_success_rate', float('nan')):.3f}")
-  print(line)
-  return 0
-
-
-if __name__ == "__main__":
-  from mjx_capture.cli import reader_may_stop_early
-
-  with reader_may_stop_early():
-    sys.exit(main(sys.argv[1:]))

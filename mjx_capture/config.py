@@ -346,10 +346,11 @@ class TrainConfig:
   eval_episodes: int = 256
   """Randomised episodes per evaluation (a separate key stream from training)."""
   select_on: str = dataclasses.field(default="success_rate", metadata={"choices": SELECTION_METRICS})
-  """The periodic evaluations' score that picks the exported policy_best/ (ties: the later one):
+  """The periodic evaluations' score that picks the exported policy_best/ (full ties: the later one):
   `success_rate`, the paper's success; or `clean_success_rate`, episodes that succeed with a
-  peak touch force below 10 N (issue 15's clean captures), so that a policy that captures as
-  often but pushes the target harder is not the one shipped. What is learned is the same."""
+  peak touch force below training/evaluation.py's CLEAN_PEAK_TOUCH_N (issue 15's clean
+  captures), so that a policy that captures as often but pushes the target harder is not the
+  one shipped. Equal scores go to the higher success rate. What is learned is the same."""
   checkpoint_every: int = 1_000_000
   """Env steps between checkpoints (also written at the end and on Ctrl-C)."""
   keep_checkpoints: int = 3

@@ -22,7 +22,7 @@ import numpy as np
 
 from mjx_capture import agents
 from mjx_capture.agents import normalization
-from mjx_capture.config import EnvConfig
+from mjx_capture.config import SELECTION_METRICS, EnvConfig
 from mjx_capture.task import observation
 from mjx_capture.training.checkpoint import CheckpointError
 
@@ -187,7 +187,7 @@ def best_policy_dir(path: str) -> str:
         with open(os.path.join(cand, "policy.json")) as f:
           meta = json.load(f)
         # The score the run selected its policies on (TrainConfig.select_on).
-        metric = meta.get("train_config", {}).get("select_on", "success_rate")
+        metric = meta.get("train_config", {}).get("select_on", SELECTION_METRICS[0])
         score = float(meta.get("eval", {}).get(metric, -1.0))
       except (OSError, ValueError, AttributeError, TypeError):
         continue

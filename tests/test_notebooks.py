@@ -27,15 +27,15 @@ def _text(cell) -> str:
   return "".join(out)
 
 
-def _check_outputs(nb, name):
+def _check_outputs(nb, name, rendering_may_be_missing=False):
   for i, c in enumerate(nb.cells):
     if c.cell_type != "code":
       continue
     errors = [o for o in c.get("outputs", []) if o.get("output_type") == "error"]
     assert not errors, f"{name} cell {i}: {errors[0].get('ename')}: {errors[0].get('evalue')}"
-    # Without OSMesa (a machine with only Python; .ci/run installs it) a rendering cell says so
-    # in one line instead of drawing its frames.
-    if _draws(c) and "rendering unavailable:" not in _text(c):
+    # Executed without OSMesa (a machine with only Python; .ci/run installs it), a rendering
+    # cell says so in one line instead of drawing its frames; a committed notebook has them all.
+    if _draws(c) and not (rendering_may_be_missing and "rendering unavailable:" in _text(c)):
       assert any("image/png" in o.get("data", {}) for o in c.get("outputs", [])), f"{name} cell {i} drew no image"
     for noise in NOISE:
       assert noise not in _text(c), f"{name} cell {i} shows {noise!r} to the reader"
@@ -75,7 +75,7 @@ def executed(tmp_path_factory):
 @pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=os.path.basename)
 def test_notebook_executes_and_every_figure_shows(path, executed):
-  _check_outputs(executed(path), os.path.basename(path))
+  _check_outputs(executed(path), os.path.basename(path), rendering_may_be_missing=True)
 
 
 def _pooled_heldout(folder):

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_capture import policy
-from mjx_capture.config import SCHEDULING_FIELDS, RunConfig
+from mjx_capture.config import SCHEDULING_FIELDS, SELECTION_METRICS, RunConfig
 from mjx_capture.program_store import ProgramStore
 from mjx_capture.task.env import CaptureEnv
 from mjx_capture.training import checkpoint
@@ -257,7 +257,8 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
               f"final eval success {s['success_rate']:.3f} "
               f"(95% CI {s['success_ci95'][0]:.3f}-{s['success_ci95'][1]:.3f}, "
               f"{s['episodes']} episodes); best {best.best_success[i]:.3f}"
-              + (f" (selected on {tc.select_on}: {best.best_score[i]:.3f})" if tc.select_on != "success_rate" else ""))
+              + (f" (selected on {tc.select_on}: {best.best_score[i]:.3f})"
+                 if tc.select_on != SELECTION_METRICS[0] else ""))
   return summaries
 
 

@@ -1,9 +1,10 @@
 """Which periodic evaluation's policy a run exports as policy_best/, for each seed.
 
 The rule is TrainConfig.select_on: the evaluation with the highest score on that summary key
-wins, a tie going to the later evaluation (the policy that trained longer). The record travels
-over resumes in checkpoints/best.json, beside the orbax items, which stay pure state; it also
-carries the run's wall-clock at its last checkpoint, so a resumed run's clock goes on.
+wins; between equal scores the higher success rate, and a full tie goes to the later
+evaluation (the policy that trained longer). The record travels over resumes in
+checkpoints/best.json, beside the orbax items, which stay pure state; it also carries the run's
+wall-clock at its last checkpoint, so a resumed run's clock goes on.
 """
 
 from __future__ import annotations
@@ -12,9 +13,12 @@ import json
 import os
 
 from mjx_capture.config import SELECTION_METRICS
+from mjx_capture.training.checkpoint import CheckpointError
 
 # Per-seed lists of the sidecar: the winning score, that evaluation's success rate, and where it was.
 PER_SEED = ("best_score", "best_success", "at_env_steps", "at_wall_s")
+# The metric of sidecars written before TrainConfig.select_on existed.
+LEGACY_METRIC = SELECTION_METRICS[0]
 
 
 class Selection:
@@ -32,17 +36,17 @@ class Selection:
   def offer(self, seed: int, summary: dict, env_steps: int, wall_s: float) -> bool:
     """Records `summary` (training/evaluation.py's) for `seed` if it is the best so far; True
     if so (then its policy is the one to export)."""
-    score = float(summary[self.metric])
-    if score < self.best_score[seed]:
+    score, success = float(summary[self.metric]), float(summary["success_rate"])
+    if (score, success) < (self.best_score[seed], self.best_success[seed]):
       return False
-    self.best_score[seed], self.best_success[seed] = score, float(summary["success_rate"])
+    self.best_score[seed], self.best_success[seed] = score, success
     self.at_env_steps[seed], self.at_wall_s[seed] = int(env_steps), float(wall_s)
     return True
 
   def to_json(self) -> dict:
     """The sidecar: lists for several seeds, scalars for one (as written before select_on)."""
     pick = (lambda v: v) if self.seeds > 1 else (lambda v: v[0])
-    return {**{k: pick(getattr(self, k)) for k in PER_SEED}, "wall_s": self.wall_s}
+    return {**{k: pick(getattr(self, k)) for k in PER_SEED}, "metric": self.metric, "wall_s": self.wall_s}
 
   def save(self, path: str) -> None:
     tmp = path + ".tmp"
@@ -50,19 +54,35 @@ class Selection:
       json.dump(self.to_json(), f)
     os.replace(tmp, path)
 
-  def restore(self, saved: dict) -> None:
-    """Takes a sidecar's values. One written before select_on existed has no best_score: its
-    run selected on success, so its best_success is the score (only right if this run selects
-    on success too, which a resume's config check ensures)."""
-    saved = dict(saved)
-    saved.setdefault("best_score", saved.get("best_success", -1.0))
+  def restore(self, saved: dict, where: str = "the selection sidecar") -> None:
+    """Takes a sidecar's values, refusing one of another metric or seed count. One written
+    before select_on existed has neither metric nor best_score: its run selected on success, so
+    its best_success is the score."""
+    if not isinstance(saved, dict):
+      raise CheckpointError(f"{where} is not a JSON object")
+    metric = saved.get("metric", LEGACY_METRIC)
+    if metric != self.metric:
+      raise CheckpointError(f"{where} selected on {metric}, this run on {self.metric} (select_on)")
+    saved = {**saved, "best_score": saved.get("best_score", saved.get("best_success", -1.0))}
+    values = {}
     for k in PER_SEED:
-      if k in saved:
-        v = saved[k]
-        setattr(self, k, list(v) if isinstance(v, list) else [v])
+      v = saved[k] if k in saved else getattr(self, k)
+      v = list(v) if isinstance(v, list) else [v]
+      if len(v) != self.seeds or not all(isinstance(x, (int, float)) for x in v):
+        raise CheckpointError(f"{where}: {k} is not {self.seeds} number(s) ({v!r:.80})")
+      values[k] = [int(x) for x in v] if k == "at_env_steps" else [float(x) for x in v]
+    for k, v in values.items():
+      setattr(self, k, v)
     self.wall_s = float(saved.get("wall_s", 0.0))
 
   def load(self, path: str) -> None:
-    if os.path.exists(path):
+    """restore() from `path` where it exists (a run that never checkpointed has none)."""
+    if not os.path.exists(path):
+      return
+    try:
       with open(path) as f:
-        self.restore(json.load(f))
+        saved = json.load(f)
+    except (OSError, ValueError) as e:
+      raise CheckpointError(f"{path} is unreadable ({type(e).__name__}: {e}); "
+                            "delete it to resume without the best policies' scores") from None
+    self.restore(saved, path)
