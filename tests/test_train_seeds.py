@@ -45,8 +45,18 @@ def test_blind_arm_seeds_are_named_in_the_rows(tmp_path):
   with open(os.path.join(ROOT, "bench", "results.csv"), newline="") as f:
     committed = {(r["benchmark"], r["metric"]): r["value"] for r in csv.DictReader(f)
                  if r["benchmark"].startswith(name + "_")}
-  per_seed = [r for r in rows if not r[0].endswith("_6seeds")]
+  per_seed = [r for r in rows if not r[0].endswith("_6seeds") and "clean" not in r[2]]
   assert len(per_seed) == len([k for k in committed if not k[0].endswith("_6seeds")]) == 6 * 6
+  # Clean-capture rows came later than this run's committed rows: they are final.json's values.
+  import json
+  with open(tmp_path / "final.json") as f:
+    seeds = json.load(f)["seeds"]
+  clean = {(b, m): v for b, _, m, v in rows if "clean" in m}
+  assert len(clean) == 2 * 6
+  for i, s in enumerate(seeds):
+    bench = f"{name}_{'blind_' if i >= 3 else ''}seed{i}"
+    assert clean[(bench, "best_clean_success_rate_2000ep_heldout")] == s["clean_success_rate"]
+    assert clean[(bench, "last_clean_success_rate_2000ep_heldout")] == s["last"]["clean_success_rate"]
   for bench, n, metric, value in per_seed:
     assert n == 256 and float(committed[(bench, metric)]) == pytest.approx(value, rel=1e-5), (bench, metric)
   throughput = {m: v for b, _, m, v in rows if b.endswith("_6seeds")}
