@@ -27,6 +27,10 @@ from mjx_capture.agents import normalization
 from mjx_capture.task import observation
 from mjx_capture.training.checkpoint import CheckpointError
 
+# policy.json keys that export_policy writes from the new env, or that the conversion drops.
+_DERIVED = frozenset({"format", "obs_size", "tactile", "obs_mode", "obs_layout", "obs_norm", "env",
+                      "touch_input_gain", "eval"})
+
 
 def _first_layer(params, obs_size: int) -> tuple:
   """The path (keys) of the one dense layer that reads the observation: the dict whose
@@ -82,11 +86,6 @@ def strip_touch(src: policy_lib.LoadedPolicy) -> tuple:
   blind_env = dataclasses.replace(env_cfg, tactile=False, touch_per_link=False, touch_trace_decay=0.0)
   extra = {k: v for k, v in meta.items() if k not in _DERIVED}
   return rebuilt(params, ()), stats, blind_env, extra
-
-
-# policy.json keys that export_policy writes from the new env, or that the conversion drops.
-_DERIVED = frozenset({"format", "obs_size", "tactile", "obs_mode", "obs_layout", "obs_norm", "env",
-                      "touch_input_gain", "eval"})
 
 
 def _check_destination(src_dir: str, dst_dir: str) -> None:

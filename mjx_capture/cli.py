@@ -167,6 +167,18 @@ def guarded(main: Callable[[], int], prog: str, expected: tuple[type, ...], end_
     sys.exit(130)
 
 
+def run_command(argv: list[str] | None, prog: str, doc: str, define_flags: Callable[[], None],
+                main: Callable[[], int], expected: tuple[type, ...], end_at_once: bool = False) -> None:
+  """Every command's shape: XLA's environment first (it is read when JAX loads), then the
+  flags defined and parsed (a bad one is a line, --help prints `doc`), then `main` guarded, so
+  `expected` errors are one line too (see guarded for `end_at_once`). `argv` None: sys.argv."""
+  argv = list(sys.argv if argv is None else argv)
+  xla_workarounds()
+  define_flags()
+  parse(argv, prog, doc)
+  guarded(main, prog, expected, end_at_once)
+
+
 # (section path in preset() overrides, dataclass). Nested sections of EnvConfig get no flag of
 # their own; their fields do. Every registered agent's fields are flags of the agent section.
 CONFIG_SECTIONS = (

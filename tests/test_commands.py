@@ -174,7 +174,7 @@ def test_a_broken_pipe_that_is_not_stdout_stays_an_error():
 
 def test_every_script_runs_inside_the_closed_reader_guard():
   """Each `if __name__ == "__main__":` block (bench/, docs/, mjx_capture/, train.py, eval.py) runs
-  inside cli.reader_may_stop_early(), itself or through a command's cli.guarded, so
+  inside cli.reader_may_stop_early(), itself or through a command's cli.run_command (cli.guarded), so
   `script | head` never prints a traceback."""
   import ast
   import glob
@@ -193,7 +193,8 @@ def test_every_script_runs_inside_the_closed_reader_guard():
     withs = [w for n in blocks for w in ast.walk(n) if isinstance(w, ast.With)
              and any("reader_may_stop_early" in ast.unparse(i.context_expr) for i in w.items)]
     runs_a_command = ast.unparse(blocks[0].body[-1]) == "run()" and (
-        "cli.guarded(" in source or "from mjx_capture.commands." in source)  # guarded inside
+        "cli.run_command(" in source or "cli.guarded(" in source
+        or "from mjx_capture.commands." in source)  # guarded inside
     last = blocks[0].body[-1]  # what runs the program: it must be the guard itself
     if not runs_a_command and not (withs and last is withs[0] and any(
         isinstance(c, ast.Expr | ast.Raise | ast.For) for c in last.body)):

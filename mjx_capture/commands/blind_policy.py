@@ -35,6 +35,7 @@ def define_flags() -> None:
 def main() -> int:
   cli.quiet_mjx_import()
   from mjx_capture import blind_policy
+  from mjx_capture.training import evaluation
 
   if not FLAGS.policy or not FLAGS.out:
     raise ValueError("--policy and --out are required (see --help)")
@@ -44,7 +45,7 @@ def main() -> int:
   line = f"wrote {FLAGS.out}: the {meta['obs_size']}-D non-tactile policy of {FLAGS.policy}"
   if "eval" in meta:
     s = meta["eval"]
-    line += (f"; success {s['success_rate']:.3f} (95% CI {s['success_ci95'][0]:.3f}-{s['success_ci95'][1]:.3f}) "
+    line += (f"; success {s['success_rate']:.3f} ({evaluation.ci_text(s)}) "
              f"over {s['episodes']} episodes (seed {FLAGS.seed}), clean captures {s['clean_success_rate']:.3f}")
   print(line)
   return 0
@@ -52,15 +53,9 @@ def main() -> int:
 
 def run(argv=None) -> None:
   """The command: `python -m mjx_capture.commands.blind_policy ...` and `mjx-capture-blind-policy`."""
-  import sys
-
   from mjx_capture.training.checkpoint import CheckpointError
 
-  argv = list(sys.argv if argv is None else argv)
-  cli.xla_workarounds()
-  define_flags()
-  cli.parse(argv, PROG, __doc__)
-  cli.guarded(main, PROG, (CheckpointError, ValueError, OSError))
+  cli.run_command(argv, PROG, __doc__, define_flags, main, (CheckpointError, ValueError, OSError))
 
 
 if __name__ == "__main__":

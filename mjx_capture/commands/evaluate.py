@@ -123,10 +123,9 @@ def main() -> int:
     print(json.dumps({k: (None if isinstance(v, float) and not np.isfinite(v) else v)
                       for k, v in s.items()}))
   else:
-    lo, hi = s["success_ci95"]
     print(f"policy            {path} ({'tactile' if s['tactile'] else 'no tactile'})")
     print(f"episodes          {s['episodes']} (seed {FLAGS.seed})")
-    print(f"success rate      {s['success_rate']:.3f}  (95% CI {lo:.3f}-{hi:.3f})")
+    print(f"success rate      {s['success_rate']:.3f}  ({evaluation.ci_text(s)})")
     print(f"contact rate      {s['contact_rate']:.4f} of steps; {s['episodes_with_contact']:.3f} of episodes touch")
     print(f"clean captures    {s['clean_success_rate']:.3f} succeed with peak touch < "
           f"{evaluation.CLEAN_PEAK_TOUCH_N:g} N; {s['no_contact_success_rate']:.3f} without any contact")
@@ -150,15 +149,9 @@ def main() -> int:
 
 def run(argv=None) -> None:
   """The command: `python eval.py ...` and the `mjx-capture-eval` console script."""
-  import sys
-
   from mjx_capture.training.checkpoint import CheckpointError
 
-  argv = list(sys.argv if argv is None else argv)
-  cli.xla_workarounds()
-  define_flags()
-  cli.parse(argv, PROG, __doc__)
-  cli.guarded(main, PROG, (CheckpointError, ValueError, RuntimeError, OSError))
+  cli.run_command(argv, PROG, __doc__, define_flags, main, (CheckpointError, ValueError, RuntimeError, OSError))
 
 
 if __name__ == "__main__":

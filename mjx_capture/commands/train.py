@@ -14,7 +14,6 @@ flags take the preset's value. Also installed as `mjx-capture-train`.
 from __future__ import annotations
 
 import os
-import sys
 
 from absl import flags
 
@@ -92,6 +91,7 @@ def build_config(logdir: str):
 
 
 def main() -> int:
+  cli.quiet_mjx_import()
   from mjx_capture import compile_cache, program_store
   from mjx_capture.training import loop
 
@@ -116,9 +116,4 @@ class Refused(RuntimeError):
 
 def run(argv=None) -> None:
   """The command: `python train.py ...` and the `mjx-capture-train` console script."""
-  argv = list(sys.argv if argv is None else argv)
-  cli.xla_workarounds()
-  define_flags()
-  cli.parse(argv, PROG, __doc__)
-  cli.quiet_mjx_import()
-  cli.guarded(main, PROG, (Refused, ValueError, OSError), end_at_once=True)
+  cli.run_command(argv, PROG, __doc__, define_flags, main, (Refused, ValueError, OSError), end_at_once=True)

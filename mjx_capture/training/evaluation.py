@@ -98,6 +98,12 @@ def wilson_interval(successes: float, n: int, z: float = 1.959964) -> tuple[floa
   return (max(0.0, centre - half), min(1.0, centre + half))
 
 
+def ci_text(summary: dict) -> str:
+  """A summary's success interval as every report writes it: "95% CI 0.975-0.987"."""
+  lo, hi = summary["success_ci95"]
+  return f"95% CI {lo:.3f}-{hi:.3f}"
+
+
 def summarize(per_episode: dict) -> dict:
   """Host-side summary of run_episodes output: success rate with 95% CI, contact, and the mean
   of every episode metric (over the episodes its EPISODE_METRICS condition selects)."""

@@ -28,7 +28,7 @@ from mjx_capture.config import SCHEDULING_FIELDS, SELECTION_METRICS, RunConfig
 from mjx_capture.program_store import ProgramStore
 from mjx_capture.task.env import CaptureEnv
 from mjx_capture.training import checkpoint
-from mjx_capture.training.evaluation import heldout_seed, selection_seed, summarize
+from mjx_capture.training.evaluation import ci_text, heldout_seed, selection_seed, summarize
 from mjx_capture.training.logging import CsvLog, Progress, TensorBoard, fmt_time
 from mjx_capture.training.run_lock import FolderInUse, RunLock
 from mjx_capture.training.selection import Selection
@@ -255,7 +255,7 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
   for i, s in enumerate(summaries):
     prog.note(f"done{f' (seed {i})' if seeds > 1 else ''}: {steps:,} env steps in {fmt_time(train_wall)}; "
               f"final eval success {s['success_rate']:.3f} "
-              f"(95% CI {s['success_ci95'][0]:.3f}-{s['success_ci95'][1]:.3f}, "
+              f"({ci_text(s)}, "
               f"{s['episodes']} episodes); best {best.best_success[i]:.3f}"
               + (f" (selected on {tc.select_on}: {best.best_score[i]:.3f})"
                  if tc.select_on != SELECTION_METRICS[0] else ""))
