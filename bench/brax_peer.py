@@ -48,6 +48,8 @@ flags.DEFINE_integer("learning_starts", 10_000, "Replay prefill before learning.
 flags.DEFINE_integer("num_evals", 2, "brax evaluation points (brax's metric, logged); the "
                      "policy of each is also scored with ours afterwards.")
 flags.DEFINE_integer("eval_episodes", 1000, "Our evaluation of each kept policy.")
+flags.DEFINE_float("learning_rate", 3e-4, "Adam's learning rate of every network (paper: 3e-4; MuJoCo "
+                   "Playground's brax SAC examples: 1e-3).")
 flags.DEFINE_integer("seed", 0, "Seed.")
 flags.DEFINE_bool("obs_norm", False, "brax's running observation normalisation (ours: --obs_norm).")
 flags.DEFINE_bool("critic_layer_norm", False, "LayerNorm in brax's critics (q_network_layer_norm; "
@@ -91,7 +93,7 @@ def main(_):
                                       q_network_layer_norm=FLAGS.critic_layer_norm)
   make_policy, _, _ = brax_sac.train(
       environment=train_env, num_timesteps=FLAGS.total_steps, episode_length=episode,
-      num_envs=FLAGS.num_envs, num_eval_envs=128, learning_rate=3e-4, discounting=0.99,
+      num_envs=FLAGS.num_envs, num_eval_envs=128, learning_rate=FLAGS.learning_rate, discounting=0.99,
       seed=FLAGS.seed, batch_size=FLAGS.batch_size, num_evals=FLAGS.num_evals,
       normalize_observations=FLAGS.obs_norm, tau=0.005, min_replay_size=FLAGS.learning_starts,
       max_replay_size=FLAGS.buffer_size, grad_updates_per_step=updates_per_step,
@@ -122,11 +124,15 @@ def main(_):
   result = {"trainer": "brax.training.agents.sac", "wall_s": wall, "env_steps": FLAGS.total_steps,
             "env_steps_per_s": FLAGS.total_steps / wall,
             "train_steps_per_s_median": float(np.median(train_sps)) if train_sps else None,
+            # brax compiles its training epoch inside the first one's clock: the steady state is
+            # the epochs after it.
+            "train_steps_per_s_steady": float(np.median(train_sps[1:])) if len(train_sps) > 1 else None,
             "updates_per_step": updates_per_step, "eval": summary, "curve": curve, "log": log,
             "device": common.device_name(), "command": common.command_line()}
   print(f"brax SAC: {FLAGS.total_steps:,} steps in {wall:.0f} s ({FLAGS.total_steps / wall:,.0f} steps/s incl. "
         f"compile and its evals); our evaluation: success {summary['success_rate']:.3f} "
-        f"[{summary['success_ci95'][0]:.3f}, {summary['success_ci95'][1]:.3f}]", flush=True)
+        f"[{summary['success_ci95'][0]:.3f}, {summary['success_ci95'][1]:.3f}]; training epochs after the first "
+        f"(steady state): {result['train_steps_per_s_steady'] or float('nan'):,.0f} steps/s", flush=True)
   if FLAGS.out:
     os.makedirs(FLAGS.out, exist_ok=True)
     with open(os.path.join(FLAGS.out, "result.json"), "w") as f:
