@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Prepared in session 30, not yet run (the device budget went on refused starts): issue 18, each benchmark its own process, one after another:
+# Prepared in session 30, run in session 32 (call 1, bench/RESULTS.md): issue 18, each benchmark its own process, one after another:
 # the `gpu` preset's steady state (256 envs, batch 1024, UTD 1/16, obs-norm, LayerNorm critics,
 # fp32 networks) beside brax's SAC at the same settings (bench/brax_peer.py, a short run: its
 # median train step rate); then time to success from launch for 3 more seeds of `gpu_demo`

@@ -169,7 +169,7 @@ def guarded(main: Callable[[], int], prog: str, expected: tuple[type, ...], end_
 
 def run_command(argv: list[str] | None, prog: str, doc: str, define_flags: Callable[[], None],
                 main: Callable[[], int], expected: tuple[type, ...], end_at_once: bool = False) -> None:
-  """Every command's shape: XLA's environment first (it is read when JAX loads), then the
+  """Every command's shape: XLA's environment first (read when JAX's backend starts), then the
   flags defined and parsed (a bad one is a line, --help prints `doc`), then `main` guarded, so
   `expected` errors are one line too (see guarded for `end_at_once`). `argv` None: sys.argv."""
   argv = list(sys.argv if argv is None else argv)

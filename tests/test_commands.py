@@ -1,6 +1,7 @@
 """The installed console scripts run the same commands as train.py and eval.py."""
 
 import csv
+import inspect
 import os
 import subprocess
 import sys
@@ -193,10 +194,14 @@ def test_every_script_runs_inside_the_closed_reader_guard():
     withs = [w for n in blocks for w in ast.walk(n) if isinstance(w, ast.With)
              and any("reader_may_stop_early" in ast.unparse(i.context_expr) for i in w.items)]
     runs_a_command = ast.unparse(blocks[0].body[-1]) == "run()" and (
-        "cli.run_command(" in source or "cli.guarded(" in source
-        or "from mjx_capture.commands." in source)  # guarded inside
+        "cli.run_command(" in source or "from mjx_capture.commands." in source)  # guarded inside
     last = blocks[0].body[-1]  # what runs the program: it must be the guard itself
     if not runs_a_command and not (withs and last is withs[0] and any(
         isinstance(c, ast.Expr | ast.Raise | ast.For) for c in last.body)):
       missing.append(os.path.relpath(path, ROOT))
   assert found > 20 and not missing, missing
+  # ... and cli.run_command, which the commands' run() call, does run `main` through cli.guarded.
+  from mjx_capture import cli
+  calls = [ast.unparse(c.func) for c in ast.walk(ast.parse(inspect.getsource(cli.run_command)))
+           if isinstance(c, ast.Call)]
+  assert "guarded" in calls, calls

@@ -99,7 +99,7 @@ def wilson_interval(successes: float, n: int, z: float = 1.959964) -> tuple[floa
 
 
 def ci_text(summary: dict) -> str:
-  """A summary's success interval as every report writes it: "95% CI 0.975-0.987"."""
+  """A summary's success interval as the commands' reports write it: "95% CI 0.975-0.987"."""
   lo, hi = summary["success_ci95"]
   return f"95% CI {lo:.3f}-{hi:.3f}"
 
