@@ -96,7 +96,10 @@ def compare(ours, brax, thresholds):
 def main(_):
   from bench import common
 
-  ours, brax = load_ours(FLAGS.ours), load_brax(FLAGS.brax)
+  try:
+    ours, brax = load_ours(FLAGS.ours), load_brax(FLAGS.brax)
+  except (OSError, KeyError, ValueError) as e:  # a missing or unfinished run folder: one line
+    sys.exit(f"peer_compare.py: cannot read the runs ({type(e).__name__}: {e})")
   rows = compare(ours, brax, [float(t) for t in FLAGS.thresholds])
   fmt = lambda v: "-" if v is None else f"{v:,.3f}" if abs(v) < 10 else f"{v:,.0f}"  # noqa: E731
   print(f"{'metric':30s} {'ours':>12s} {'brax':>12s} {'speed-up of ours':>17s}")
