@@ -121,7 +121,8 @@ def main(_):
           f"{summary['success_rate']:.3f}", flush=True)
   # brax returns the parameters of its last evaluation point, so the last score is the final one.
   train_sps = [r["training/sps"] for r in log if "training/sps" in r]
-  result = {"trainer": "brax.training.agents.sac", "wall_s": wall, "env_steps": FLAGS.total_steps,
+  result = {"trainer": "brax.training.agents.sac", "num_envs": FLAGS.num_envs, "wall_s": wall,
+            "env_steps": FLAGS.total_steps,
             "env_steps_per_s": FLAGS.total_steps / wall,
             "train_steps_per_s_median": float(np.median(train_sps)) if train_sps else None,
             # brax compiles its training epoch inside the first one's clock: the steady state is

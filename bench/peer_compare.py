@@ -14,6 +14,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -63,7 +64,10 @@ def load_ours(folder):
 def load_brax(folder):
   with open(os.path.join(folder, "result.json")) as f:
     r = json.load(f)
-  return {"curve": r["curve"], "wall_s": r["wall_s"], "env_steps": r["env_steps"],
+  # Older result.json files name the env count only in their command line.
+  n = r.get("num_envs") or re.search(r"--num_envs[= ](\d+)", r.get("command", ""))
+  return {"num_envs": n if isinstance(n, int) else int(n.group(1)) if n else 0,
+          "curve": r["curve"], "wall_s": r["wall_s"], "env_steps": r["env_steps"],
           "train_sps": r.get("train_steps_per_s_median") or float("nan"), "final": r["eval"],
           "device": r.get("device", "")}
 
@@ -108,9 +112,11 @@ def main(_):
   print(f"final success on {ours['final']['episodes']} / {brax['final']['episodes']} episodes "
         f"(ours / brax); brax's device: {brax.get('device', '?')}")
   if FLAGS.out:
+    # Each trainer's rows carry its own env count (brax at Playground's settings runs 128 envs
+    # against our 256); the speed-up rows carry ours.
     out, n = [], ours["num_envs"]
     for m, a, b, ratio in rows:
-      out += [(f"{FLAGS.name}/ours", n, m, a), (f"{FLAGS.name}/brax", n, m, b),
+      out += [(f"{FLAGS.name}/ours", n, m, a), (f"{FLAGS.name}/brax", brax["num_envs"], m, b),
               (f"{FLAGS.name}/speedup", n, m, ratio)]
     # The card named in brax's result.json made both runs (same device call), wherever this runs.
     common.append_rows([r for r in out if r[3] is not None], FLAGS.out, device=brax.get("device", ""))

@@ -85,3 +85,27 @@ def test_a_missing_run_folder_is_refused_in_one_line(tmp_path):
   err = [ln for ln in r.stderr.splitlines() if ln.strip() and "warp" not in ln]
   assert r.returncode == 1 and len(err) == 1 and "Traceback" not in r.stderr, r.stderr
   assert err[0].startswith("peer_compare.py: cannot read the runs") and "no_ours" in err[0]
+
+
+@pytest.mark.parametrize("recorded", ["num_envs", "command"])
+def test_each_trainers_rows_carry_its_own_env_count(runs, tmp_path, recorded):
+  """Brax at Playground's settings ran 128 envs against our 256: its rows say 128, whether its
+  result.json records the count (brax_peer.py since session 34) or only its command line."""
+  import os
+  import subprocess
+  import sys
+  ours, brax = runs
+  r = json.loads(open(os.path.join(brax, "result.json")).read())
+  r.update({"num_envs": 128} if recorded == "num_envs" else
+           {"command": "python bench/brax_peer.py --total_steps=300 --num_envs=128 --batch_size=512"})
+  open(os.path.join(brax, "result.json"), "w").write(json.dumps(r))
+  out = str(tmp_path / "rows.csv")
+  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+  p = subprocess.run([sys.executable, os.path.join(root, "bench", "peer_compare.py"), f"--brax={brax}",
+                      f"--ours={ours}", f"--out={out}"], capture_output=True, text=True, timeout=300, cwd=root)
+  assert p.returncode == 0, p.stderr
+  with open(out, newline="") as f:
+    rows = list(csv.DictReader(f))
+  envs = {(row["benchmark"].split("/")[-1], row["num_envs"]) for row in rows}
+  assert envs == {("ours", "8"), ("brax", "128"), ("speedup", "8")}
+  assert {row["device"] for row in rows} == {"cpu"}
