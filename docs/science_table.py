@@ -4,6 +4,7 @@ the difference of their means with its 95% Welch interval over seeds, and the ve
 
   python docs/science_table.py results/science_cpu/bias2cm results/science_cpu/default
   python docs/science_table.py --pool results/science_cpu/latency_confirm_a results/science_cpu/latency_confirm_b
+  python docs/science_table.py --pool --rtol=1e-3 results/science/spin5/runs/spin5 results/science/spin5_b/runs/spin5_b
 
 A cell is a `bench/train_seeds.py --blind_touch_seeds=N` run folder (final.json, config.json);
 the last N seeds are the blind arm. Prints one markdown row per cell (then the gentleness of
@@ -112,16 +113,32 @@ def identity(d: dict) -> tuple[dict, int]:
   return d, seed
 
 
-def pool(folders: list[str]) -> Cell:
+def differences(a, b, rtol: float = 0.0, prefix: str = "") -> list[str]:
+  """The dotted keys at which two config dicts differ, as `key: a vs b`; numbers (not booleans)
+  within a relative tolerance rtol of each other count as equal."""
+  if isinstance(a, dict) and isinstance(b, dict):
+    return [d for k in sorted(set(a) | set(b))
+            for d in differences(a.get(k, "<absent>"), b.get(k, "<absent>"), rtol, f"{prefix}{k}.")]
+  numbers = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (a, b))
+  if a == b or (numbers and abs(a - b) <= rtol * max(abs(a), abs(b))):
+    return []
+  return [f"{prefix[:-1]}: {a} vs {b}"]
+
+
+def pool(folders: list[str], rtol: float = 0.0) -> Cell:
   """One cell from several programs of it: the same config but for the base seed (which must
-  differ, or the "new" seeds would repeat), the same budget and the same held-out episodes."""
+  differ, or the "new" seeds would repeat), the same budget and the same held-out episodes.
+  rtol lets a number of the config differ by that relative amount (a level written rounded in
+  one program and exact in another); the default asks for equality."""
   if len(folders) < 2:
     raise ScienceError("--pool needs at least two run folders")
   cells = [read_cell(f) for f in folders]
   ids = [_identity(f) for f in folders]
   for f, c, (d, _) in zip(folders[1:], cells[1:], ids[1:]):
-    if d != ids[0][0]:
-      raise ScienceError(f"{f}: its configuration differs from {folders[0]}'s beyond the base seed: not one cell")
+    diff = differences(ids[0][0], d, rtol)
+    if diff:
+      raise ScienceError(f"{f}: its configuration differs from {folders[0]}'s beyond the base seed "
+                         f"({'; '.join(diff)}): not one cell")
     if (c.steps, c.episodes) != (cells[0].steps, cells[0].episodes):
       raise ScienceError(f"{f}: {c.steps} steps and {c.episodes} held-out episodes, "
                          f"{folders[0]} {cells[0].steps} and {cells[0].episodes}: not one cell")
@@ -204,9 +221,13 @@ def main(argv=None) -> int:
   p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
   p.add_argument("cells", nargs="+", help="run folders of bench/train_seeds.py with a blind arm")
   p.add_argument("--pool", action="store_true", help="read the folders as one cell trained in several programs")
+  p.add_argument("--rtol", type=float, default=0.0,
+                 help="with --pool: the relative amount by which a number of the programs' configs may differ")
   args = p.parse_args(argv)
+  if not 0.0 <= args.rtol < 0.1:
+    raise SystemExit(f"science_table.py: --rtol={args.rtol}: must be at least 0 and below 0.1")
   try:
-    cells = [pool(args.cells)] if args.pool else [read_cell(c) for c in args.cells]
+    cells = [pool(args.cells, args.rtol)] if args.pool else [read_cell(c) for c in args.cells]
     rows = [row(c) for c in cells]
   except (ScienceError, ConfigError, OSError, json.JSONDecodeError, KeyError) as e:
     raise SystemExit(f"science_table.py: {e}") from None

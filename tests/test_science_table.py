@@ -136,6 +136,27 @@ def test_folders_that_are_not_one_cell_do_not_pool(tmp_path):
     science_table.main(["--pool", a])
 
 
+def test_a_level_written_rounded_pools_only_within_the_tolerance_asked_for(tmp_path, capsys):
+  """Session 34's spin cells: 0.0872665 rad/s in one program, 0.0873 in the other (0.04% apart).
+  Refused by default, naming the field; pooled with --rtol=1e-3; a 1% difference stays refused."""
+  a, b, far = (str(tmp_path / n) for n in ("a", "b", "far"))
+  spin = lambda w: EnvConfig(tactile=True, randomization=dataclasses.replace(EnvConfig().randomization,
+                                                                              target_ang_vel_max=w))
+  _cell(a, 4, 2, [0.91, 0.93, 0.85, 0.86], seed=0, env=spin(0.0872665))
+  _cell(b, 4, 2, [0.92, 0.90, 0.84, 0.83], seed=100, env=spin(0.0873))
+  _cell(far, 4, 2, [0.92, 0.90, 0.84, 0.83], seed=200, env=spin(0.0882))
+  with pytest.raises(science_table.ScienceError,
+                     match=r"target_ang_vel_max: 0.0872665 vs 0.0873\): not one cell"):
+    science_table.pool([a, b])
+  c = science_table.pool([a, b], rtol=1e-3)
+  np.testing.assert_allclose(c.tactile, [0.90, 0.92, 0.91, 0.89])
+  with pytest.raises(science_table.ScienceError, match="0.0872665 vs 0.0882"):
+    science_table.pool([a, far], rtol=1e-3)
+  assert science_table.main(["--pool", "--rtol=1e-3", a, b]) == 0
+  with pytest.raises(SystemExit, match="--rtol=0.5: must be"):
+    science_table.main(["--pool", "--rtol=0.5", a, b])
+
+
 def test_an_arm_of_one_seed_is_refused_in_one_line(tmp_path):
   _cell(tmp_path / "a", 3, 1, [0.9, 0.9, 0.8])
   with pytest.raises(SystemExit, match="science_table.py: the Welch interval needs at least 2 seeds"):
