@@ -4,7 +4,8 @@ the difference of their means with its 95% Welch interval over seeds, and the ve
 
   python docs/science_table.py results/science_cpu/bias2cm results/science_cpu/default
   python docs/science_table.py --pool results/science_cpu/latency_confirm_a results/science_cpu/latency_confirm_b
-  python docs/science_table.py --pool --rtol=1e-3 results/science/spin5/runs/spin5 results/science/spin5_b/runs/spin5_b
+  python docs/science_table.py --pool --rtol=0.001 results/science/spin5/runs/spin5 results/science/spin5_b/runs/spin5_b
+  python docs/science_table.py --study        # every verdict docs/science.md reports (STUDY)
 
 A cell is a `bench/train_seeds.py --blind_touch_seeds=N` run folder (final.json, config.json);
 the last N seeds are the blind arm. Prints one markdown row per cell (then the gentleness of
@@ -49,6 +50,49 @@ class Cell(NamedTuple):
 
 class ScienceError(ValueError):
   pass
+
+
+class Verdict(NamedTuple):
+  """One verdict docs/science.md reports: a screen cell (one folder) or one cell trained as
+  several programs (pooled). Folders are relative to the results/ folder."""
+  screen: str  # "GPU" (gpu_horizon, 7M steps, 2000 held-out) or "CPU" (the cpu preset, 500k, 1000)
+  folders: tuple[str, ...]
+  rtol: float = 0.0  # pool's tolerance (a level written rounded in one program)
+
+  @property
+  def label(self) -> str:
+    name = " + ".join(os.path.basename(f) for f in self.folders)
+    return name + " (pooled)" if len(self.folders) > 1 else name
+
+
+_cpu = lambda *cells, **kw: Verdict("CPU", tuple(f"science_cpu/{c}" for c in cells), **kw)  # noqa: E731
+_gpu = lambda *cells, **kw: Verdict("GPU", tuple(f"science/{c}/runs/{c}" for c in cells), **kw)  # noqa: E731
+# Every verdict of the study, in docs/science.md's order: the GPU screen, then the CPU screen's
+# cells, then its pooled cells and the confirmations' pre-registered tests. Read by
+# notebooks/ablation.ipynb and `--study`; tests/test_science_table.py checks that every two-arm
+# folder under results/science*/ is named here and that docs/science.md gives each pool's command.
+STUDY = (
+    Verdict("GPU", ("gpu_session8/horizon_both/tf32_horizon_both",)),  # the default regime
+    _gpu("spin5"), _gpu("targetsize"), _gpu("fast"),
+    _gpu("spin5", "spin5_b", rtol=1e-3),  # 0.0872665 rad/s in the first program, 0.0873 in the second
+    *(_cpu(c) for c in ("bias2cm", "default", "noise2cm", "drift2cm", "rot3.5deg", "latency100ms", "hold10hz",
+                        "novel", "targetsize", "fast", "reference", "reference_1m", "trace", "perlink", "spin5",
+                        "latency50ms", "latency150ms", "latency200ms")),
+    _cpu("latency_confirm_a", "latency_confirm_b"),  # latency's pre-registered confirmation
+    _cpu("bias_confirm_a", "bias_confirm_b"),  # the position bias's pre-registered confirmation
+    _cpu("bias2cm", "bias2cm_b"), _cpu("bias2cm", "bias2cm_b", "bias_confirm_a", "bias_confirm_b"),
+    _cpu("noise2cm", "noise2cm_b"), _cpu("hold10hz", "hold10hz_b"), _cpu("fast", "fast_b"),
+    _cpu("targetsize", "targetsize_b", "targetsize_c"), _cpu("novel", "novel_b", "novel_c", "novel_d"),
+)
+
+
+def study(results: str = "results") -> list[tuple[Verdict, Cell]]:
+  """Each verdict of STUDY with its cell, read from the run folders under `results`."""
+  out = []
+  for v in STUDY:
+    paths = [os.path.join(results, f) for f in v.folders]
+    out.append((v, pool(paths, v.rtol) if len(paths) > 1 else read_cell(paths[0])))
+  return out
 
 
 def read_config(folder: str) -> RunConfig:
@@ -219,15 +263,21 @@ def per_seed_line(cell: Cell) -> str:
 
 def main(argv=None) -> int:
   p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-  p.add_argument("cells", nargs="+", help="run folders of bench/train_seeds.py with a blind arm")
+  p.add_argument("cells", nargs="*", help="run folders of bench/train_seeds.py with a blind arm")
+  p.add_argument("--study", action="store_true", help="every verdict of the study (STUDY), from results/")
   p.add_argument("--pool", action="store_true", help="read the folders as one cell trained in several programs")
   p.add_argument("--rtol", type=float, default=0.0,
                  help="with --pool: the relative amount by which a number of the programs' configs may differ")
   args = p.parse_args(argv)
   if not 0.0 <= args.rtol < 0.1:
     raise SystemExit(f"science_table.py: --rtol={args.rtol}: must be at least 0 and below 0.1")
+  if args.study == bool(args.cells):
+    raise SystemExit("science_table.py: give run folders or --study, not both or neither")
   try:
-    cells = [pool(args.cells, args.rtol)] if args.pool else [read_cell(c) for c in args.cells]
+    if args.study:
+      cells = [c._replace(folder=f"{v.screen}: {v.label}") for v, c in study()]
+    else:
+      cells = [pool(args.cells, args.rtol)] if args.pool else [read_cell(c) for c in args.cells]
     rows = [row(c) for c in cells]
   except (ScienceError, ConfigError, OSError, json.JSONDecodeError, KeyError) as e:
     raise SystemExit(f"science_table.py: {e}") from None

@@ -4,6 +4,7 @@ Welch-Satterthwaite formula written out, and the split of a cell's seeds into it
 import dataclasses
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -190,3 +191,44 @@ def test_a_reader_that_stops_early_gets_no_traceback(tmp_path):
   proc.stdout.close()  # the reader is gone before the first line (the script is still importing)
   err = proc.stderr.read().decode()
   assert proc.wait() == 0 and "Traceback" not in err, err
+
+
+def test_the_study_names_every_cell_and_docs_give_each_verdicts_command():
+  """STUDY is the one list of the study's verdicts (the notebook and --study read it): every
+  two-arm run folder under results/science*/ is in it, each of its verdicts reads from the
+  committed files, and docs/science.md names each cell's folder and each pool's exact command."""
+  import glob
+  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+  results = os.path.join(root, "results")
+  named = {f for v in science_table.STUDY for f in v.folders}
+  on_disk = set()
+  for final in glob.glob(os.path.join(results, "science*", "**", "final.json"), recursive=True):
+    folder = os.path.relpath(os.path.dirname(final), results)
+    try:
+      science_table.read_cell(os.path.join(results, folder))
+    except science_table.ScienceError:  # a one-arm run is not a cell of the study
+      continue
+    on_disk.add(folder)
+  assert on_disk and on_disk <= named, f"cells no verdict reads: {sorted(on_disk - named)}"
+  doc = open(os.path.join(root, "docs", "science.md")).read()
+  rows = science_table.study(results)
+  assert len(rows) == len(science_table.STUDY) == len(set(science_table.STUDY))
+  for v, cell in rows:
+    assert len(cell.tactile) >= 3 and len(cell.blind) >= 3, v
+    paths = [f"results/{f}" for f in v.folders]
+    if len(paths) == 1:
+      cell_folder = "/".join(paths[0].split("/")[:3])  # results/<screen>/<cell>, as the tables write it
+      assert re.search(re.escape(cell_folder) + r"[/` ]", doc), v
+    else:
+      rtol = f" --rtol={v.rtol:g}" if v.rtol else ""
+      assert f"science_table.py --pool{rtol} {' '.join(paths)}" in doc, v
+  labels = [v.label for v, _ in rows]
+  assert "latency_confirm_a + latency_confirm_b (pooled)" in labels and "fast" in labels
+
+
+def test_the_study_table_prints_every_verdict(capsys):
+  assert science_table.main(["--study"]) == 0
+  out = capsys.readouterr().out
+  assert out.count("| GPU: ") >= 5 * 2 and "| CPU: novel + novel_b + novel_c + novel_d (pooled) |" in out
+  with pytest.raises(SystemExit, match="not both or neither"):
+    science_table.main(["--study", "results/science_cpu/fast"])
