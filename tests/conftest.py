@@ -3,14 +3,6 @@
 import os
 
 os.environ.setdefault("JAX_DEFAULT_MATMUL_PRECISION", "highest")  # parity tests need full fp32
-# Much of the suite is XLA's CPU compiles of tiny programs that then run for a fraction of a
-# second: LLVM at optimisation level 0 compiles the tiny chunk in 33 s against 59 s, and the four
-# heaviest test files take 616 s against 675 s (bench/RESULTS.md, session 34). Same semantics;
-# float results differ in the last bits, inside every tolerance.
-# Set here, it reaches the train.py and eval.py subprocesses the tests start; a level named in
-# $XLA_FLAGS (XLA_FLAGS=--xla_backend_optimization_level=2 pytest: XLA's default) is kept.
-if "--xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-  os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
 # Identical programs compiled again (other Trainer instances, subprocesses of train.py/eval.py)
 # come from the persistent cache instead of a fresh 20-40 s CPU compile.
 _CACHE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), ".jax_cache")
