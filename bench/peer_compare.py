@@ -61,15 +61,26 @@ def load_ours(folder):
           "train_sps": sps[len(sps) // 2] if sps else float("nan")}
 
 
+def _brax_num_envs(r: dict) -> int | None:
+  """Brax's env count: result.json's own field (brax_peer.py since session 34), else the one its
+  command line names (older files); None where neither does."""
+  n = r.get("num_envs")
+  if n is None:
+    found = re.search(r"--num_envs[= ](\d+)", str(r.get("command") or ""))
+    return int(found.group(1)) if found else None
+  if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+    raise ValueError(f"result.json's num_envs is {n!r}, not a positive integer")
+  return n
+
+
 def load_brax(folder):
   with open(os.path.join(folder, "result.json")) as f:
     r = json.load(f)
-  # Older result.json files name the env count only in their command line.
-  n = r.get("num_envs") or re.search(r"--num_envs[= ](\d+)", r.get("command", ""))
-  return {"num_envs": n if isinstance(n, int) else int(n.group(1)) if n else 0,
-          "curve": r["curve"], "wall_s": r["wall_s"], "env_steps": r["env_steps"],
-          "train_sps": r.get("train_steps_per_s_median") or float("nan"), "final": r["eval"],
-          "device": r.get("device", "")}
+  # Ours leaves its first chunk (the compile) out of the median; brax's steady rate does the same
+  # with its first epoch (older files have only the median of all epochs).
+  sps = r.get("train_steps_per_s_steady") or r.get("train_steps_per_s_median") or float("nan")
+  return {"num_envs": _brax_num_envs(r), "curve": r["curve"], "wall_s": r["wall_s"], "env_steps": r["env_steps"],
+          "train_sps": sps, "final": r["eval"], "device": r.get("device", "")}
 
 
 def compare(ours, brax, thresholds):
@@ -88,9 +99,12 @@ def compare(ours, brax, thresholds):
       rows.append((f"min_speedup_to_success_{t:g}", a[0], brax["wall_s"], brax["wall_s"] / a[0]))
     elif b and not a:
       rows.append((f"max_speedup_to_success_{t:g}", ours["wall_s"], b[0], b[0] / ours["wall_s"]))
-  rows.append(("train_steps_per_s", ours["train_sps"], brax["train_sps"], ours["train_sps"] / brax["train_sps"]))
+  # Rates at different env counts are not one workload: no speed-up of them.
+  same = ours.get("num_envs") == brax.get("num_envs")
+  rows.append(("train_steps_per_s", ours["train_sps"], brax["train_sps"],
+               ours["train_sps"] / brax["train_sps"] if same else None))
   e2e_a, e2e_b = ours["env_steps"] / ours["wall_s"], brax["env_steps"] / brax["wall_s"]
-  rows.append(("end_to_end_steps_per_s", e2e_a, e2e_b, e2e_a / e2e_b))
+  rows.append(("end_to_end_steps_per_s", e2e_a, e2e_b, e2e_a / e2e_b if same else None))
   rows.append(("final_success", ours["final"]["success_rate"], brax["final"]["success_rate"], None))
   rows.append(("best_success", max(p["success_rate"] for p in ours["curve"]),
                max(p["success_rate"] for p in brax["curve"]), None))
@@ -102,7 +116,7 @@ def main(_):
 
   try:
     ours, brax = load_ours(FLAGS.ours), load_brax(FLAGS.brax)
-  except (OSError, KeyError, ValueError) as e:  # a missing or unfinished run folder: one line
+  except (OSError, KeyError, ValueError, TypeError) as e:  # a missing, unfinished or damaged run folder: one line
     sys.exit(f"peer_compare.py: cannot read the runs ({type(e).__name__}: {e})")
   rows = compare(ours, brax, [float(t) for t in FLAGS.thresholds])
   fmt = lambda v: "-" if v is None else f"{v:,.3f}" if abs(v) < 10 else f"{v:,.0f}"  # noqa: E731

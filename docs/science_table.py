@@ -46,6 +46,7 @@ class Cell(NamedTuple):
   episodes: int
   steps: int  # env steps per seed
   gentle: dict[str, tuple[list[float], list[float]]]  # metric -> (tactile seeds, blind seeds)
+  tolerated: tuple[str, ...] = ()  # config differences a pool let through under its rtol
 
 
 class ScienceError(ValueError):
@@ -58,6 +59,7 @@ class Verdict(NamedTuple):
   screen: str  # "GPU" (gpu_horizon, 7M steps, 2000 held-out) or "CPU" (the cpu preset, 500k, 1000)
   folders: tuple[str, ...]
   rtol: float = 0.0  # pool's tolerance (a level written rounded in one program)
+  note: str = ""  # what the verdict is, where it is not the regime's last word
 
   @property
   def label(self) -> str:
@@ -65,28 +67,44 @@ class Verdict(NamedTuple):
     return name + " (pooled)" if len(self.folders) > 1 else name
 
 
-_cpu = lambda *cells, **kw: Verdict("CPU", tuple(f"science_cpu/{c}" for c in cells), **kw)  # noqa: E731
-_gpu = lambda *cells, **kw: Verdict("GPU", tuple(f"science/{c}/runs/{c}" for c in cells), **kw)  # noqa: E731
-# Every verdict of the study, in docs/science.md's order: the GPU screen, then the CPU screen's
-# cells, then its pooled cells and the confirmations' pre-registered tests. Read by
-# notebooks/ablation.ipynb and `--study`; tests/test_science_table.py checks that every two-arm
-# folder under results/science*/ is named here and that docs/science.md gives each pool's command.
+def _cpu(*cells: str, **kw) -> Verdict:
+  return Verdict("CPU", tuple(f"science_cpu/{c}" for c in cells), **kw)
+
+
+def _gpu(*cells: str, **kw) -> Verdict:
+  return Verdict("GPU", tuple(f"science/{c}/runs/{c}" for c in cells), **kw)
+
+
+SCREENED = "screen cell: the confirmation below decides"
+SUPERSEDED = "superseded by the larger pool below"
+# Every verdict of the study, grouped as docs/science.md groups them: the GPU screen, the CPU
+# screen's cells, then its pools (more seeds of one cell) and the confirmations' pre-registered
+# tests. Read by notebooks/ablation.ipynb and `--study`; tests/test_science_table.py checks that
+# every two-arm folder under results/science*/ is named here and that docs/science.md's pool
+# commands and this list's pools are the same set.
 STUDY = (
-    Verdict("GPU", ("gpu_session8/horizon_both/tf32_horizon_both",)),  # the default regime
-    _gpu("spin5"), _gpu("targetsize"), _gpu("fast"),
+    Verdict("GPU", ("gpu_session8/horizon_both/tf32_horizon_both",), note="the default regime"),
+    _gpu("spin5", note=SUPERSEDED),
     _gpu("spin5", "spin5_b", rtol=1e-3),  # 0.0872665 rad/s in the first program, 0.0873 in the second
-    *(_cpu(c) for c in ("bias2cm", "default", "noise2cm", "drift2cm", "rot3.5deg", "latency100ms", "hold10hz",
-                        "novel", "targetsize", "fast", "reference", "reference_1m", "trace", "perlink", "spin5",
-                        "latency50ms", "latency150ms", "latency200ms")),
-    _cpu("latency_confirm_a", "latency_confirm_b"),  # latency's pre-registered confirmation
-    _cpu("bias_confirm_a", "bias_confirm_b"),  # the position bias's pre-registered confirmation
-    _cpu("bias2cm", "bias2cm_b"), _cpu("bias2cm", "bias2cm_b", "bias_confirm_a", "bias_confirm_b"),
+    _gpu("targetsize"), _gpu("fast"),
+    *(_cpu(c, note=SCREENED if c in ("latency100ms", "bias2cm") else
+           SUPERSEDED if c in ("noise2cm", "hold10hz", "novel", "targetsize", "fast") else "")
+      for c in ("bias2cm", "default", "noise2cm", "drift2cm", "rot3.5deg", "latency100ms", "hold10hz",
+                "novel", "targetsize", "fast", "reference", "reference_1m", "trace", "perlink", "spin5",
+                "latency50ms", "latency150ms", "latency200ms")),
+    _cpu("latency_confirm_a", "latency_confirm_b", note="latency's pre-registered confirmation"),
+    _cpu("bias2cm", "bias2cm_b", note=SCREENED),
+    _cpu("bias_confirm_a", "bias_confirm_b", note="the position bias's pre-registered confirmation"),
+    _cpu("bias2cm", "bias2cm_b", "bias_confirm_a", "bias_confirm_b", note="every bias seed, for information"),
     _cpu("noise2cm", "noise2cm_b"), _cpu("hold10hz", "hold10hz_b"), _cpu("fast", "fast_b"),
-    _cpu("targetsize", "targetsize_b", "targetsize_c"), _cpu("novel", "novel_b", "novel_c", "novel_d"),
+    _cpu("targetsize", "targetsize_b", note=SUPERSEDED), _cpu("targetsize", "targetsize_b", "targetsize_c"),
+    _cpu("novel", "novel_b", note=SUPERSEDED), _cpu("novel", "novel_b", "novel_c", note=SUPERSEDED),
+    _cpu("novel", "novel_b", "novel_c", "novel_d"),
 )
+RESULTS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "results")
 
 
-def study(results: str = "results") -> list[tuple[Verdict, Cell]]:
+def study(results: str = RESULTS) -> list[tuple[Verdict, Cell]]:
   """Each verdict of STUDY with its cell, read from the run folders under `results`."""
   out = []
   for v in STUDY:
@@ -158,15 +176,22 @@ def identity(d: dict) -> tuple[dict, int]:
 
 
 def differences(a, b, rtol: float = 0.0, prefix: str = "") -> list[str]:
-  """The dotted keys at which two config dicts differ, as `key: a vs b`; numbers (not booleans)
-  within a relative tolerance rtol of each other count as equal."""
+  """The dotted keys at which two config dicts differ, as `key: a vs b`. Floats within a relative
+  tolerance rtol of each other count as equal; integers, booleans and strings must be equal
+  (True is not 1); lists compare item by item."""
   if isinstance(a, dict) and isinstance(b, dict):
     return [d for k in sorted(set(a) | set(b))
             for d in differences(a.get(k, "<absent>"), b.get(k, "<absent>"), rtol, f"{prefix}{k}.")]
-  numbers = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (a, b))
-  if a == b or (numbers and abs(a - b) <= rtol * max(abs(a), abs(b))):
-    return []
-  return [f"{prefix[:-1]}: {a} vs {b}"]
+  if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+    return [d for i, (x, y) in enumerate(zip(a, b)) for d in differences(x, y, rtol, f"{prefix}{i}.")]
+  if isinstance(a, bool) or isinstance(b, bool):
+    same = type(a) is type(b) and a == b
+  elif all(isinstance(x, (int, float)) for x in (a, b)):
+    floats = isinstance(a, float) or isinstance(b, float)
+    same = a == b or (floats and abs(a - b) <= rtol * max(abs(a), abs(b)))
+  else:
+    same = a == b
+  return [] if same else [f"{prefix[:-1]}: {a} vs {b}"]
 
 
 def pool(folders: list[str], rtol: float = 0.0) -> Cell:
@@ -178,11 +203,13 @@ def pool(folders: list[str], rtol: float = 0.0) -> Cell:
     raise ScienceError("--pool needs at least two run folders")
   cells = [read_cell(f) for f in folders]
   ids = [_identity(f) for f in folders]
+  tolerated: list[str] = []
   for f, c, (d, _) in zip(folders[1:], cells[1:], ids[1:]):
     diff = differences(ids[0][0], d, rtol)
     if diff:
       raise ScienceError(f"{f}: its configuration differs from {folders[0]}'s beyond the base seed "
                          f"({'; '.join(diff)}): not one cell")
+    tolerated += [t for t in differences(ids[0][0], d) if t not in tolerated]
     if (c.steps, c.episodes) != (cells[0].steps, cells[0].episodes):
       raise ScienceError(f"{f}: {c.steps} steps and {c.episodes} held-out episodes, "
                          f"{folders[0]} {cells[0].steps} and {cells[0].episodes}: not one cell")
@@ -192,7 +219,7 @@ def pool(folders: list[str], rtol: float = 0.0) -> Cell:
   gentle = {k: (sum((c.gentle[k][0] for c in cells), []), sum((c.gentle[k][1] for c in cells), []))
             for k in cells[0].gentle if all(k in c.gentle for c in cells)}
   return Cell(" + ".join(folders), sum((c.tactile for c in cells), []), sum((c.blind for c in cells), []),
-              cells[0].episodes, cells[0].steps, gentle)
+              cells[0].episodes, cells[0].steps, gentle, tuple(tolerated))
 
 
 def welch(a, b) -> tuple[float, float, float]:
@@ -273,9 +300,13 @@ def main(argv=None) -> int:
     raise SystemExit(f"science_table.py: --rtol={args.rtol}: must be at least 0 and below 0.1")
   if args.study == bool(args.cells):
     raise SystemExit("science_table.py: give run folders or --study, not both or neither")
+  if args.study and (args.pool or args.rtol):
+    raise SystemExit("science_table.py: --study pools as STUDY says; --pool and --rtol go with run folders")
+  if args.rtol and not args.pool:
+    raise SystemExit("science_table.py: --rtol applies to --pool only")
   try:
     if args.study:
-      cells = [c._replace(folder=f"{v.screen}: {v.label}") for v, c in study()]
+      cells = [c._replace(folder=f"{v.screen}: {v.label}" + (f" ({v.note})" if v.note else "")) for v, c in study()]
     else:
       cells = [pool(args.cells, args.rtol)] if args.pool else [read_cell(c) for c in args.cells]
     rows = [row(c) for c in cells]
@@ -284,6 +315,9 @@ def main(argv=None) -> int:
   print("| cell | budget | tactile: last policies | blind: last policies | d (95% Welch CI) | verdict |")
   print("|---|---|---|---|---|---|")
   print("\n".join(rows))
+  for c in cells:
+    if c.tolerated:
+      print(f"\n{c.folder}: pooled across {'; '.join(c.tolerated)} (within its relative tolerance)")
   print()
   print("| cell | gentleness of the last policies, mean over seeds: tactile vs blind |")
   print("|---|---|")

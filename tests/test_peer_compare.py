@@ -33,7 +33,7 @@ def runs(tmp_path):
   curve = [{"env_steps": 150, "wall_s": 40.0, "success_rate": 0.5},
            {"env_steps": 300, "wall_s": 80.0, "success_rate": 0.82}]
   (brax / "result.json").write_text(json.dumps({
-      "curve": curve, "wall_s": 90.0, "env_steps": 300, "train_steps_per_s_median": 250.0,
+      "curve": curve, "wall_s": 90.0, "env_steps": 300, "train_steps_per_s_median": 250.0, "num_envs": 8,
       "eval": {"success_rate": 0.82, "episodes": 64}, "device": "cpu"}))
   return str(ours), str(brax)
 
@@ -87,25 +87,57 @@ def test_a_missing_run_folder_is_refused_in_one_line(tmp_path):
   assert err[0].startswith("peer_compare.py: cannot read the runs") and "no_ours" in err[0]
 
 
-@pytest.mark.parametrize("recorded", ["num_envs", "command"])
-def test_each_trainers_rows_carry_its_own_env_count(runs, tmp_path, recorded):
-  """Brax at Playground's settings ran 128 envs against our 256: its rows say 128, whether its
-  result.json records the count (brax_peer.py since session 34) or only its command line."""
+def _peer_compare(*args):
   import os
   import subprocess
   import sys
-  ours, brax = runs
-  r = json.loads(open(os.path.join(brax, "result.json")).read())
-  r.update({"num_envs": 128} if recorded == "num_envs" else
-           {"command": "python bench/brax_peer.py --total_steps=300 --num_envs=128 --batch_size=512"})
-  open(os.path.join(brax, "result.json"), "w").write(json.dumps(r))
-  out = str(tmp_path / "rows.csv")
   root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-  p = subprocess.run([sys.executable, os.path.join(root, "bench", "peer_compare.py"), f"--brax={brax}",
-                      f"--ours={ours}", f"--out={out}"], capture_output=True, text=True, timeout=300, cwd=root)
+  return subprocess.run([sys.executable, os.path.join(root, "bench", "peer_compare.py"), *args],
+                        capture_output=True, text=True, timeout=300, cwd=root)
+
+
+def _edit_result(brax, **changes):
+  path = f"{brax}/result.json"
+  with open(path) as f:
+    r = json.load(f)
+  r.update(changes)
+  for k in [k for k, v in changes.items() if v is None]:
+    del r[k]
+  with open(path, "w") as f:
+    json.dump(r, f)
+
+
+@pytest.mark.parametrize("recorded", ["num_envs", "command", "neither"])
+def test_each_trainers_rows_carry_its_own_env_count(runs, tmp_path, recorded):
+  """Brax at Playground's settings ran 128 envs against our 256: its rows say 128, whether its
+  result.json records the count (brax_peer.py since session 34) or only its command line, and
+  stay blank where neither says; rates at other env counts get no speed-up row."""
+  ours, brax = runs
+  command = "python bench/brax_peer.py --total_steps=300 --num_envs=128 --batch_size=512"
+  _edit_result(brax, **{"num_envs": {"num_envs": 128, "command": None, "neither": None}[recorded],
+                        "command": {"num_envs": None, "command": command, "neither": None}[recorded]})
+  out = str(tmp_path / "rows.csv")
+  p = _peer_compare(f"--brax={brax}", f"--ours={ours}", f"--out={out}")
   assert p.returncode == 0, p.stderr
   with open(out, newline="") as f:
     rows = list(csv.DictReader(f))
   envs = {(row["benchmark"].split("/")[-1], row["num_envs"]) for row in rows}
-  assert envs == {("ours", "8"), ("brax", "128"), ("speedup", "8")}
+  brax_envs = "" if recorded == "neither" else "128"
+  assert envs == {("ours", "8"), ("brax", brax_envs), ("speedup", "8")}
   assert {row["device"] for row in rows} == {"cpu"}
+  speedups = {row["metric"] for row in rows if row["benchmark"].endswith("/speedup")}
+  assert "wall_s_to_success_0.5" in speedups and not speedups & {"train_steps_per_s", "end_to_end_steps_per_s"}
+
+
+def test_brax_steady_rate_leaves_its_compile_epoch_out_as_ours_does(runs):
+  _edit_result(runs[1], train_steps_per_s_steady=300.0)
+  assert peer_compare.load_brax(runs[1])["train_sps"] == 300.0  # not the median of all epochs (250)
+
+
+@pytest.mark.parametrize("bad", ["128", -4, True])
+def test_a_damaged_env_count_is_refused_in_one_line(runs, bad):
+  _edit_result(runs[1], num_envs=bad)
+  p = _peer_compare(f"--brax={runs[1]}", f"--ours={runs[0]}")
+  err = [ln for ln in p.stderr.splitlines() if ln.strip() and "warp" not in ln]
+  assert p.returncode == 1 and len(err) == 1 and "Traceback" not in p.stderr, p.stderr
+  assert "num_envs is" in err[0] and "not a positive integer" in err[0]

@@ -196,10 +196,11 @@ def test_a_reader_that_stops_early_gets_no_traceback(tmp_path):
 def test_the_study_names_every_cell_and_docs_give_each_verdicts_command():
   """STUDY is the one list of the study's verdicts (the notebook and --study read it): every
   two-arm run folder under results/science*/ is in it, each of its verdicts reads from the
-  committed files, and docs/science.md names each cell's folder and each pool's exact command."""
+  committed files, docs/science.md names each cell's folder, and its pool commands are exactly
+  STUDY's pools."""
   import glob
-  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-  results = os.path.join(root, "results")
+  results = science_table.RESULTS
+  root = os.path.dirname(results)
   named = {f for v in science_table.STUDY for f in v.folders}
   on_disk = set()
   for final in glob.glob(os.path.join(results, "science*", "**", "final.json"), recursive=True):
@@ -210,25 +211,56 @@ def test_the_study_names_every_cell_and_docs_give_each_verdicts_command():
       continue
     on_disk.add(folder)
   assert on_disk and on_disk <= named, f"cells no verdict reads: {sorted(on_disk - named)}"
-  doc = open(os.path.join(root, "docs", "science.md")).read()
-  rows = science_table.study(results)
+  with open(os.path.join(root, "docs", "science.md")) as f:
+    doc = f.read()
+  rows = science_table.study()
   assert len(rows) == len(science_table.STUDY) == len(set(science_table.STUDY))
   for v, cell in rows:
     assert len(cell.tactile) >= 3 and len(cell.blind) >= 3, v
-    paths = [f"results/{f}" for f in v.folders]
-    if len(paths) == 1:
-      cell_folder = "/".join(paths[0].split("/")[:3])  # results/<screen>/<cell>, as the tables write it
+    if len(v.folders) == 1:
+      # results/<screen>/<cell>, as the tables write it
+      cell_folder = "/".join(f"results/{v.folders[0]}".split("/")[:3])
       assert re.search(re.escape(cell_folder) + r"[/` ]", doc), v
-    else:
-      rtol = f" --rtol={v.rtol:g}" if v.rtol else ""
-      assert f"science_table.py --pool{rtol} {' '.join(paths)}" in doc, v
+    assert bool(cell.tolerated) == bool(v.rtol), v  # a tolerance only where a pool needs one
+  flat = re.sub(r"\s+", " ", doc)  # commands wrap across lines
+  in_docs = {(m.group(1).strip(), tuple(x[len("results/"):] for x in m.group(2).split()))
+             for m in re.finditer(r"science_table\.py --pool((?: --rtol=\S+)?)((?: results/[^\s`]+)+)", flat)}
+  in_study = {(f"--rtol={v.rtol:g}" if v.rtol else "", v.folders) for v in science_table.STUDY if len(v.folders) > 1}
+  assert in_docs == in_study, (in_docs ^ in_study)
   labels = [v.label for v, _ in rows]
   assert "latency_confirm_a + latency_confirm_b (pooled)" in labels and "fast" in labels
 
 
-def test_the_study_table_prints_every_verdict(capsys):
+def test_the_study_table_prints_every_verdict_from_any_folder(capsys, monkeypatch, tmp_path):
+  monkeypatch.chdir(tmp_path)  # the results folder is the repository's, wherever this runs
   assert science_table.main(["--study"]) == 0
   out = capsys.readouterr().out
-  assert out.count("| GPU: ") >= 5 * 2 and "| CPU: novel + novel_b + novel_c + novel_d (pooled) |" in out
-  with pytest.raises(SystemExit, match="not both or neither"):
-    science_table.main(["--study", "results/science_cpu/fast"])
+  gpu = sum(v.screen == "GPU" for v in science_table.STUDY)
+  assert out.count("| GPU: ") == 2 * gpu  # the verdicts' table and the gentleness table
+  assert "| CPU: novel + novel_b + novel_c + novel_d (pooled) |" in out
+  assert "| CPU: latency100ms (screen cell: the confirmation below decides) |" in out
+  assert "spin5 + spin5_b (pooled): pooled across env.randomization.target_ang_vel_max: 0.0872665 vs 0.0873" in out
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--study", "results/science_cpu/fast"], "not both or neither"),
+    ([], "not both or neither"),
+    (["--study", "--pool"], "--study pools as STUDY says"),
+    (["--study", "--rtol=0.001"], "--study pools as STUDY says"),
+    (["--rtol=0.001", "results/science_cpu/fast"], "--rtol applies to --pool only")])
+def test_flags_that_do_not_go_together_are_refused_in_one_line(argv, words):
+  with pytest.raises(SystemExit, match=re.escape(words)):
+    science_table.main(argv)
+
+
+def test_config_differences_tolerate_floats_only():
+  """--rtol's tolerance covers floats; integers, booleans and strings must match (True is not 1),
+  lists item by item, a missing key is a difference."""
+  a = {"env": {"w": 0.0872665, "n": 1024, "on": True, "range": [0.15, 0.25], "mode": "x"}}
+  near = {"env": {"w": 0.0873, "n": 1024, "on": True, "range": [0.15, 0.2501], "mode": "x"}}
+  assert science_table.differences(a, near, 1e-3) == []
+  assert science_table.differences(a, near) == ["env.range.1: 0.25 vs 0.2501", "env.w: 0.0872665 vs 0.0873"]
+  assert science_table.differences(a, {"env": {**a["env"], "n": 1025}}, 1e-2) == ["env.n: 1024 vs 1025"]
+  assert science_table.differences(a, {"env": {**a["env"], "on": 1}}, 1e-2) == ["env.on: True vs 1"]
+  assert science_table.differences(a, {"env": {k: v for k, v in a["env"].items() if k != "mode"}}) == [
+      "env.mode: x vs <absent>"]
