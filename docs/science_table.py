@@ -76,19 +76,18 @@ def _gpu(*cells: str, **kw) -> Verdict:
 
 
 SCREENED = "screen cell: the confirmation below decides"
-SUPERSEDED = "superseded by the larger pool below"
 # Every verdict of the study, grouped as docs/science.md groups them: the GPU screen, the CPU
 # screen's cells, then its pools (more seeds of one cell) and the confirmations' pre-registered
 # tests. Read by notebooks/ablation.ipynb and `--study`; tests/test_science_table.py checks that
 # every two-arm folder under results/science*/ is named here and that docs/science.md's pool
-# commands and this list's pools are the same set.
-STUDY = (
+# commands and this list's pools are the same set. A verdict whose folders a later one pools
+# with more is marked superseded (_marked), so a new pool needs no other edit.
+_LISTED = (
     Verdict("GPU", ("gpu_session8/horizon_both/tf32_horizon_both",), note="the default regime"),
-    _gpu("spin5", note=SUPERSEDED),
+    _gpu("spin5"),
     _gpu("spin5", "spin5_b", rtol=1e-3),  # 0.0872665 rad/s in the first program, 0.0873 in the second
     _gpu("targetsize"), _gpu("fast"),
-    *(_cpu(c, note=SCREENED if c in ("latency100ms", "bias2cm") else
-           SUPERSEDED if c in ("noise2cm", "hold10hz", "novel", "targetsize", "fast") else "")
+    *(_cpu(c, note=SCREENED if c in ("latency100ms", "bias2cm") else "")
       for c in ("bias2cm", "default", "noise2cm", "drift2cm", "rot3.5deg", "latency100ms", "hold10hz",
                 "novel", "targetsize", "fast", "reference", "reference_1m", "trace", "perlink", "spin5",
                 "latency50ms", "latency150ms", "latency200ms")),
@@ -97,10 +96,19 @@ STUDY = (
     _cpu("bias_confirm_a", "bias_confirm_b", note="the position bias's pre-registered confirmation"),
     _cpu("bias2cm", "bias2cm_b", "bias_confirm_a", "bias_confirm_b", note="every bias seed, for information"),
     _cpu("noise2cm", "noise2cm_b"), _cpu("hold10hz", "hold10hz_b"), _cpu("fast", "fast_b"),
-    _cpu("targetsize", "targetsize_b", note=SUPERSEDED), _cpu("targetsize", "targetsize_b", "targetsize_c"),
-    _cpu("novel", "novel_b", note=SUPERSEDED), _cpu("novel", "novel_b", "novel_c", note=SUPERSEDED),
-    _cpu("novel", "novel_b", "novel_c", "novel_d"),
+    _cpu("targetsize", "targetsize_b"), _cpu("targetsize", "targetsize_b", "targetsize_c"),
+    _cpu("novel", "novel_b"), _cpu("novel", "novel_b", "novel_c"), _cpu("novel", "novel_b", "novel_c", "novel_d"),
 )
+
+
+def _marked(listed: tuple[Verdict, ...]) -> tuple[Verdict, ...]:
+  """Each verdict with its note; one without a note of its own whose folders a later verdict
+  holds with more is superseded by that larger pool."""
+  return tuple(v if v.note or not any(set(v.folders) < set(w.folders) for w in listed[i + 1:])
+               else v._replace(note="superseded by the larger pool below") for i, v in enumerate(listed))
+
+
+STUDY = _marked(_LISTED)
 RESULTS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "results")
 
 
@@ -205,11 +213,12 @@ def pool(folders: list[str], rtol: float = 0.0) -> Cell:
   ids = [_identity(f) for f in folders]
   tolerated: list[str] = []
   for f, c, (d, _) in zip(folders[1:], cells[1:], ids[1:]):
-    diff = differences(ids[0][0], d, rtol)
-    if diff:
+    exact = differences(ids[0][0], d)
+    beyond = differences(ids[0][0], d, rtol) if exact and rtol else exact
+    if beyond:
       raise ScienceError(f"{f}: its configuration differs from {folders[0]}'s beyond the base seed "
-                         f"({'; '.join(diff)}): not one cell")
-    tolerated += [t for t in differences(ids[0][0], d) if t not in tolerated]
+                         f"({'; '.join(beyond)}): not one cell")
+    tolerated += [t for t in exact if t not in tolerated]
     if (c.steps, c.episodes) != (cells[0].steps, cells[0].episodes):
       raise ScienceError(f"{f}: {c.steps} steps and {c.episodes} held-out episodes, "
                          f"{folders[0]} {cells[0].steps} and {cells[0].episodes}: not one cell")

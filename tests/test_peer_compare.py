@@ -75,13 +75,7 @@ def test_rows_name_the_card_that_made_them(tmp_path):
 
 def test_a_missing_run_folder_is_refused_in_one_line(tmp_path):
   """A folder without the files (a run that never started, a typo) is a one-line refusal."""
-  import os
-  import subprocess
-  import sys
-  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-  r = subprocess.run([sys.executable, os.path.join(root, "bench", "peer_compare.py"),
-                      f"--brax={tmp_path / 'no_brax'}", f"--ours={tmp_path / 'no_ours'}"],
-                     capture_output=True, text=True, timeout=300, cwd=root)
+  r = _peer_compare(f"--brax={tmp_path / 'no_brax'}", f"--ours={tmp_path / 'no_ours'}")
   err = [ln for ln in r.stderr.splitlines() if ln.strip() and "warp" not in ln]
   assert r.returncode == 1 and len(err) == 1 and "Traceback" not in r.stderr, r.stderr
   assert err[0].startswith("peer_compare.py: cannot read the runs") and "no_ours" in err[0]
