@@ -91,3 +91,32 @@ def clean_env():
 def default_env():
   """The default (paper) configuration, non-tactile."""
   return Jitted(CaptureEnv(EnvConfig()))
+
+
+# Test files whose tests compile the same programs (one tiny training config; the shipped policies
+# at one episode count), in the order they are to run. xdist (`--dist loadgroup`, pyproject.toml)
+# gives each group to one worker whole, so the group's first compile serves the rest from the
+# persistent cache; spread over two workers, both compiled the same program at the same time
+# (session 35: the tiny run's programs were compiled in three files). Every other file is a group
+# of its own, as under `--dist loadfile` (a module's fixture runs once).
+PROGRAM_GROUPS = {
+    "tiny_run": ("test_training.py", "test_run_safety.py", "test_selection.py", "test_program_store.py",
+                 "test_seeds.py"),
+    "shipped_policies": ("test_shipped_policies.py", "test_notebooks.py"),
+}
+_GROUP_OF = {name: (group, i) for group, names in PROGRAM_GROUPS.items() for i, name in enumerate(names)}
+
+
+def pytest_collection_modifyitems(config, items):
+  def order(item):
+    name = os.path.basename(str(item.fspath))
+    group, i = _GROUP_OF.get(name, (name, 0))
+    return group, i
+  for item in items:
+    item.add_marker(pytest.mark.xdist_group(order(item)[0]))
+  # Within a group, files in the listed order (sort is stable: tests keep theirs); across groups,
+  # each group where its first file was collected.
+  first = {}
+  for k, item in enumerate(items):
+    first.setdefault(order(item)[0], k)
+  items.sort(key=lambda item: (first[order(item)[0]], order(item)[1]))

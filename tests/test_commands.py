@@ -40,8 +40,8 @@ def test_compile_cache_flag_fills_a_folder_and_a_cached_start_learns_the_same(tm
   env_free = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
   rows = []
   for i in range(2):
-    r = run_cli("train.py", *TINY_FLAGS, f"--logdir={tmp_path / f'run{i}'}", f"--compile_cache={cache}",
-                env=env_free)
+    r = run_cli("train.py", *TINY_FLAGS, "--store_programs=true", f"--logdir={tmp_path / f'run{i}'}",
+                f"--compile_cache={cache}", env=env_free)
     assert r.returncode == 0, r.stderr[-2000:]
     if i == 0:
       entries = set(os.listdir(cache))

@@ -20,7 +20,7 @@ from mjx_capture.training.logging import CsvLog
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TINY = ["--preset=cpu", "--num_envs=4", "--iters_per_chunk=25", "--learning_starts=100", "--batch_size=32",
         "--buffer_size=1000", "--hidden=32,32", "--eval_episodes=4", "--eval_every=200", "--checkpoint_every=100",
-        "--progress=false"]
+        "--progress=false", "--store_programs=false"]  # as tests/test_training.py's TINY_FLAGS, and why
 
 
 def tiny(**train):

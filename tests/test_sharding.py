@@ -76,7 +76,9 @@ def test_train_cli_on_four_devices_resumes_on_one(result, tmp_path):
 
   cfg = run("--total_steps=288")
   assert cfg["train"]["devices"] == 4 and cfg["agent"]["replay_groups"] == 4
-  cfg = run("--total_steps=480", "--resume", "--devices=1")
+  # On one device train.py would take its programs from the program store, whose exported programs
+  # are other programs than the worker's plain jit ones: compiled again (74 s against 20 s).
+  cfg = run("--total_steps=480", "--resume", "--devices=1", "--store_programs=false")
   assert cfg["train"]["devices"] == 1 and cfg["agent"]["replay_groups"] == 4
   with open(os.path.join(logdir, "train.csv")) as f:
     steps = [int(float(line.split(",")[0])) for line in f.readlines()[1:]]

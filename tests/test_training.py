@@ -22,9 +22,14 @@ from mjx_capture.training import loop as runner
 from mjx_capture.training.trainer import COMPILE_THREAD, Trainer
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# tiny_config() as flags. The program store is off: its exported programs are other programs than
+# the plain jit's, so with it each train.py here would compile again what the in-process runs of
+# the same config (this file, tests/test_run_safety.py, test_selection.py) have in the persistent
+# cache. tests/test_commands.py turns it back on where the store is what is tested.
 TINY_FLAGS = ["--preset=cpu", "--num_envs=4", "--iters_per_chunk=25", "--total_steps=300",
               "--learning_starts=100", "--batch_size=32", "--buffer_size=1000", "--hidden=32,32",
-              "--eval_episodes=4", "--eval_every=200", "--checkpoint_every=100", "--progress=false"]
+              "--eval_episodes=4", "--eval_every=200", "--checkpoint_every=100", "--progress=false",
+              "--store_programs=false"]
 
 
 def tiny_config(tactile=False):
@@ -123,7 +128,7 @@ def test_eval_cli_loads_the_exported_policy(full_run):
   assert out["episodes"] == 8 and 0 <= out["success_rate"] <= 1 and "contact_rate" in out
   assert "Failed to import" not in r.stdout + r.stderr  # MJX's optional-backend notice is held back
   # A run folder stands for its best policy.
-  r = run_cli("eval.py", f"--policy={d}", "--episodes=4", "--json")
+  r = run_cli("eval.py", f"--policy={d}", "--episodes=8", "--json")  # the program of the first call
   assert r.returncode == 0, r.stderr
   assert json.loads(r.stdout.strip().splitlines()[-1])["policy"] == os.path.join(d, "policy_best")
   r = run_cli("eval.py", f"--policy={d}/policy_final", "--episodes=8", "--target_speed_scale=2",
