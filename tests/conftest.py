@@ -1,6 +1,8 @@
 """Shared fixtures: each jitted env function is compiled once per test session."""
 
+import logging
 import os
+import re
 
 os.environ.setdefault("JAX_DEFAULT_MATMUL_PRECISION", "highest")  # parity tests need full fp32
 # Identical programs compiled again (other Trainer instances, subprocesses of train.py/eval.py)
@@ -23,6 +25,39 @@ from mujoco import mjx  # noqa: E402
 from mjx_capture.config import EnvConfig, RandomizationConfig  # noqa: E402
 from mjx_capture.task import scripted  # noqa: E402
 from mjx_capture.task.env import CaptureEnv  # noqa: E402
+
+# Opt-in diagnostics: MJX_CAPTURE_COMPILE_LOG=FILE appends a line per slow step of each jit (trace,
+# lowering, XLA compile; 1 s or more) as "test<TAB>step<TAB>function<TAB>seconds", in this process and
+# xdist's workers (not in the train.py/eval.py subprocesses tests start). A compile served by the
+# persistent cache takes about a second, so the "compile" lines of 3 s and more are real compiles:
+#   MJX_CAPTURE_COMPILE_LOG=/tmp/c.tsv pytest -q; sort -t$'\t' -k4 -rn /tmp/c.tsv | head -40
+_COMPILE_LOG = os.environ.get("MJX_CAPTURE_COMPILE_LOG")
+_STEPS = {"Finished tracing": "trace", "Finished jaxpr to MLIR module conversion": "lower",
+          "Finished XLA compilation of": "compile"}
+
+
+class _CompileLog(logging.Handler):
+  test = "(collection)"
+
+  def emit(self, record):
+    msg = record.getMessage()
+    for prefix, step in _STEPS.items():
+      m = re.match(re.escape(prefix) + r" (.+?) (?:for \S+ )?in ([0-9.e-]+) sec", msg)
+      if m and float(m.group(2)) >= 1.0:
+        with open(_COMPILE_LOG, "a") as f:
+          f.write(f"{self.test}\t{step}\t{m.group(1)}\t{float(m.group(2)):.1f}\n")
+
+
+if _COMPILE_LOG:
+  jax.config.update("jax_log_compiles", True)
+  _handler = _CompileLog()
+  logging.getLogger("jax").addHandler(_handler)
+
+  @pytest.hookimpl(hookwrapper=True)
+  def pytest_runtest_protocol(item, nextitem):
+    _handler.test = item.nodeid
+    yield
+
 
 NOISE_FREE = RandomizationConfig(obs_target_pos_noise=0.0, obs_target_vel_noise=0.0, action_noise=0.0)
 
