@@ -8,7 +8,7 @@
 # preset's steady-state training rate under each flag set, each benchmark its own process, one
 # after another.
 #   carry: [".whl"] (with flatbuffers)
-#   command: BUDGET=575 bash bench/gpu_session35.sh
+#   command: BUDGET=575 bash bench/gpu_session35.sh   (session 35 ran it with BUDGET=470, what was left)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 source bench/gpu_lib.sh

@@ -144,13 +144,13 @@ _GROUP_OF = {name: (group, i) for group, names in PROGRAM_GROUPS.items() for i, 
 
 def pytest_collection_modifyitems(config, items):
   def order(item):
-    name = os.path.basename(str(item.fspath))
+    name = item.path.name
     group, i = _GROUP_OF.get(name, (name, 0))
     return group, i
   for item in items:
     item.add_marker(pytest.mark.xdist_group(order(item)[0]))
-  # Within a group, files in the listed order (sort is stable: tests keep theirs); across groups,
-  # each group where its first file was collected.
+  # Within a group, files in the listed order (the sort is stable: tests keep theirs). Which group
+  # a worker takes next is xdist's choice (by default the groups with the most tests first).
   first = {}
   for k, item in enumerate(items):
     first.setdefault(order(item)[0], k)

@@ -54,6 +54,15 @@ def test_compile_cache_flag_fills_a_folder_and_a_cached_start_learns_the_same(tm
   assert set(os.listdir(cache)) == entries  # the second start found every program it needed
   assert sorted(os.listdir(cache / "programs")) == programs
   assert len(rows[0]) >= 3 and rows[0] == rows[1]  # all but the timings
+  # A resume feeds a restored checkpoint to the stored chunk: it must fit it (no fallback to
+  # tracing, no new program). The other tests' train.py runs keep the store off (TINY_FLAGS).
+  r = run_cli("train.py", *TINY_FLAGS, "--store_programs=true", f"--logdir={tmp_path / 'run1'}",
+              f"--compile_cache={cache}", "--total_steps=400", "--resume", env=env_free)
+  assert r.returncode == 0, r.stderr[-2000:]
+  assert "program store" not in r.stderr, r.stderr[-2000:]
+  assert set(os.listdir(cache)) == entries and sorted(os.listdir(cache / "programs")) == programs
+  with open(tmp_path / "run1" / "train.csv") as f:
+    assert [int(row["env_steps"]) for row in csv.DictReader(f)] == [100, 200, 300, 400]
   r = run_cli("train.py", "--compile_cache=/proc/no_such/cache", *TINY_FLAGS, f"--logdir={tmp_path / 'x'}",
               env=env_free)
   assert r.returncode == 2 and "--compile_cache=/proc/no_such/cache: cannot create" in r.stderr
