@@ -48,7 +48,19 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 def train_cmd(cache: str, logdir: str, *more: str) -> list[str]:
   return [sys.executable, os.path.join(ROOT, "train.py"), f"--preset={FLAGS.preset}",
           f"--tactile={str(FLAGS.tactile).lower()}", f"--logdir={logdir}", f"--compile_cache={cache}",
-          "--progress=false", *FLAGS.extra, *more]
+          "--progress=true", *FLAGS.extra, *more]  # to a file (not a tty): its notes, one line a chunk
+
+
+def startup_line(out_path: str, wait_s: float = 3.0) -> str:
+  """train.py's own account of its start (loop.Startup: init, programs, first chunk), which it
+  prints just after the first train.csv row; '' if it has not come within `wait_s`."""
+  end = time.perf_counter() + wait_s
+  while True:
+    with open(out_path, errors="replace") as f:
+      found = [line.strip() for line in f if line.startswith("start-up:")]
+    if found or time.perf_counter() > end:
+      return found[0] if found else ""
+    time.sleep(0.05)
 
 
 def first_row_s(cache: str, logdir: str, resume: bool = False) -> float:
@@ -66,14 +78,18 @@ def first_row_s(cache: str, logdir: str, resume: bool = False) -> float:
   cmd = train_cmd(cache, logdir, *(("--resume", "--total_steps=1000000000") if resume else ()))
   t0 = time.perf_counter()
   err_path = os.path.join(os.path.dirname(logdir), os.path.basename(logdir) + ".stderr")
-  err = open(err_path, "w")  # a file, not a pipe: a chatty child never blocks on a full pipe
-  proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, text=True)
+  out_path = err_path[:-len(".stderr")] + ".stdout"
+  err = open(err_path, "w")  # files, not pipes: a chatty child never blocks on a full pipe
+  out = open(out_path, "w")
+  proc = subprocess.Popen(cmd, stdout=out, stderr=err, text=True)
   try:
     while True:
       if os.path.exists(csv_path):
         with open(csv_path) as f:
           if len(f.read().splitlines()) >= 2 + rows_before:
-            return time.perf_counter() - t0
+            seconds = time.perf_counter() - t0
+            print(f"  train.py's {startup_line(out_path) or 'start-up: (not reported)'}", flush=True)
+            return seconds
       if proc.poll() is not None:
         err.close()
         raise SystemExit(f"train.py ended (rc {proc.returncode}) before its first {FLAGS.until}: "
@@ -86,6 +102,7 @@ def first_row_s(cache: str, logdir: str, resume: bool = False) -> float:
       proc.send_signal(signal.SIGKILL)
       proc.wait()
     err.close()
+    out.close()
 
 
 def main(_):

@@ -15,11 +15,12 @@ import numpy as np
 import pytest
 
 from mjx_capture import policy as policy_lib
+from mjx_capture import program_store
 from mjx_capture.config import preset
 from mjx_capture.task.env import CaptureEnv
 from mjx_capture.training import checkpoint
 from mjx_capture.training import loop as runner
-from mjx_capture.training.trainer import COMPILE_THREAD, Trainer
+from mjx_capture.training.trainer import COMPILE_THREAD, INIT_THREAD, Trainer
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # tiny_config() as flags. The program store is off: its exported programs are other programs than
@@ -93,7 +94,8 @@ def test_the_evaluation_compiled_ahead_is_the_one_the_run_uses(full_run_and_trai
   with open(os.path.join(d, "eval.csv")) as f:
     assert len(list(csv.DictReader(f))) == 2  # at 200 steps and the final one
   assert trainer.traced_in == [threading.main_thread().name] and not trainer._eval_ready
-  assert trainer.compiled_in == [COMPILE_THREAD]
+  # Compiled ahead, once each: the start state (init_ahead) and the evaluation, in their threads.
+  assert sorted(trainer.compiled_in) == sorted([INIT_THREAD, COMPILE_THREAD])
 
 
 def _params(policy_dir):
@@ -287,6 +289,23 @@ def test_a_restored_state_runs_the_programs_a_fresh_one_compiled(tmp_path):
   loaded = tr.evaluate(*host, key, n)
   assert tr._evaluate._cache_size() == 1
   np.testing.assert_array_equal(np.asarray(own["success"]), np.asarray(loaded["success"]))
+
+
+def test_the_start_state_ahead_is_inits_and_lowers_the_same_chunk():
+  """A run's start (init_ahead) traces the chunk from the start state's shapes while the state
+  compiles in the background: those shapes lower the chunk to the very program the state does
+  (the persistent cache's key) under the program store's signature of it, and the state they
+  come with is init's."""
+  cfg = tiny_config()
+  tr = Trainer(cfg, CaptureEnv(cfg.env))
+  shapes, ready = tr.init_ahead()
+  state = ready.result()
+  assert all(isinstance(x, jax.ShapeDtypeStruct) for x in jax.tree.leaves(shapes))
+  assert tr.train_chunk.lower(shapes).as_text() == tr.train_chunk.lower(state).as_text()
+  assert program_store.signature((shapes,)) == program_store.signature((state,))
+  for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(tr.init()), strict=True):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert a.sharding == b.sharding
 
 
 @pytest.mark.slow

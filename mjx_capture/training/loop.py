@@ -137,7 +137,7 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
             f"device={jax.devices()[0].device_kind}{f' x{tc.devices}' if tc.devices > 1 else ''}  "
             f"utd={trainer.effective_utd:.4g} ({trainer.updates_per_iter} update(s) every "
             f"{trainer.update_every} iteration(s))  logdir={logdir}")
-  ts = trainer.init()
+  ts, ts_ready = trainer.init_ahead()  # the shapes now; the state once its compile, overlapping the tracing, ends
   startup.mark("init")
   if trainer.memory_warning:
     prog.note(trainer.memory_warning)
@@ -145,17 +145,19 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
   best = Selection(tc.select_on, seeds)
   best_path = os.path.join(ckpt_dir, "best.json")
   if resume:
-    ts, _ = checkpoint.restore(ckpt_dir, ts)
+    ts, _ = checkpoint.restore(ckpt_dir, ts_ready.result())
     best.load(best_path)
     t_start -= best.wall_s
     prog.note(f"resumed from checkpoint at {int(np.max(ts.env_steps)):,} env steps")
   steps_of = lambda ts: int(np.max(jax.device_get(ts.env_steps)))  # every seed steps in lockstep
-  start_steps = steps_of(ts)
+  start_steps = steps_of(ts) if resume else 0
   if resume and start_steps >= tc.total_steps:
     raise RunError(f"{logdir} finished at {start_steps:,} env steps: raise --total_steps to train it further")
   store = ProgramStore(programs) if programs and tc.devices == 1 else None  # one device (program_store.py)
   trainer.prepare(ts, [tc.eval_episodes, tc.heldout_episodes] if compile_ahead and max_chunks is None else [],
                   store=store)
+  if not resume:
+    ts = ts_ready.result()
   startup.mark("programs")
   if not resume:  # a folder whose earlier run never reached a checkpoint: its logs start anew
     for name in ("train.csv", "eval.csv", "final.json"):
@@ -264,9 +266,11 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
 
 class Startup:
   """Where a run's start-up goes, from the loop's clock: each mark is the seconds since the
-  previous one (env and trainer built with `init`; `programs`: the chunk traced or taken from
-  the store, and with a store compiled or loaded from JAX's cache too; `first_chunk`: the first
-  chunk's run, and without a store its compile as well, which jit does at the first call)."""
+  previous one (`init`: env and trainer built, the start state's program traced and lowered;
+  `programs`: the chunk traced or taken from the store, and with a store compiled or loaded from
+  JAX's cache too, while the start state compiles and runs in the background, waited for here;
+  `first_chunk`: the first chunk's run, and without a store its compile as well, which jit does
+  at the first call)."""
 
   def __init__(self, t0: float):
     self.last, self.seconds = t0, {}

@@ -31,6 +31,25 @@ from mjx_capture.training import evaluation, memory
 from mjx_capture.training import mesh as mesh_lib
 
 COMPILE_THREAD = "compile-evaluations"  # the background thread of Trainer.compile_evaluations
+INIT_THREAD = "compile-init"  # Trainer.init_ahead's: the start state's compile and run
+CHUNK_THREAD = "compile-chunk"  # Trainer.prepare's, with a store: the chunk's compile
+
+
+def in_background(fn, name: str) -> Future:
+  """`fn()` in a thread of its own, its result or exception in the returned future. Only work
+  without tracing goes there (XLA compiles and runs programs with Python's lock released), so
+  that every trace keeps its order in the caller's thread. Not a daemon: one torn down inside
+  XLA's compiler at interpreter exit can abort the process, so an interrupted run waits for the
+  compile in flight (seconds) before it exits."""
+  future = Future()
+
+  def work():
+    try:
+      future.set_result(fn())
+    except BaseException as e:  # noqa: BLE001 - handed to the caller through the future
+      future.set_exception(e)
+  threading.Thread(target=work, name=name).start()
+  return future
 
 
 @flax.struct.dataclass
@@ -174,19 +193,21 @@ class Trainer:
   def prepare(self, ts: TrainerState, episode_counts: Sequence[int] = (),
               store: Optional[ProgramStore] = None):
     """Traces the run's programs before its first chunk, from empty trace caches and in one
-    thread: the chunk for `ts`, then the evaluation for each of `episode_counts`, whose compile
-    goes on in the background (compile_evaluations). JAX names and shares a program's helper
-    functions by what its trace caches already hold, so the lowered text, which is the persistent
-    cache's key, would otherwise depend on what the process traced before: a resumed run, or a
-    second run in one process (tests, notebooks), would compile its programs again. Clearing the
-    caches also drops the process's compiled programs from memory; they come back from the
-    persistent cache. Returns the chunk's `jax.stages.Lowered`, which the first `train_chunk`
-    call reuses.
+    thread: the chunk for `ts` (a state, or its shapes: init_ahead), then the evaluation for each
+    of `episode_counts`, whose compile goes on in the background (compile_evaluations). JAX
+    names and shares a program's helper functions by what its trace caches already hold, so
+    the lowered text, which is the persistent cache's key, would otherwise depend on what the
+    process traced before: a resumed run, or a second run in one process (tests, notebooks),
+    would compile its programs again. Clearing the caches also drops the process's compiled
+    programs from memory; they come back from the persistent cache. Returns the chunk's
+    `jax.stages.Lowered`, which the first `train_chunk` call reuses.
 
     With a `store` (program_store.py; one device) each program is first looked up there by
     what it is built from: a hit is not traced at all, a miss is traced, exported and stored.
     `run_chunk` and `evaluate` then call these programs, compiled through JAX's cache; a program
-    the store cannot hold is traced as without one."""
+    the store cannot hold is traced as without one. The stored chunk compiles in a background
+    thread (CHUNK_THREAD) while the evaluations are traced here, and prepare returns when it is
+    ready."""
     jax.clear_caches()
     store = store if self.mesh is None else None  # the store serves one device (program_store.py)
     if store is not None:
@@ -194,9 +215,10 @@ class Trainer:
                                            self.train_chunk, (ts,))
       if chunk is not None:
         lowered = chunk.lower((ts,), donate=True)
+        compiled = in_background(lowered.compile, CHUNK_THREAD)
         if episode_counts:
           self.compile_evaluations(ts, episode_counts, store)
-        self._chunk_run = lowered.compile()
+        self._chunk_run = compiled.result()
         return lowered.lowered
     lowered = self.train_chunk.lower(ts)
     if episode_counts:
@@ -263,9 +285,7 @@ class Trainer:
           futures[n].set_exception(e)
 
     self._eval_ready.update(futures)
-    # Not a daemon: one torn down inside XLA's compiler at interpreter exit can abort the process,
-    # so an interrupted run waits for the compile in flight (seconds) before it exits.
-    threading.Thread(target=work, name=COMPILE_THREAD).start()
+    in_background(work, COMPILE_THREAD)
 
   def _eval_with_count(self, num_episodes: int, policy_params, obs_stats, key, touch_gains):
     return self._evaluate(policy_params, obs_stats, key, num_episodes, touch_gains)
@@ -286,6 +306,20 @@ class Trainer:
     if key is None:
       key = seed_keys(self.cfg.train.seed, self.seeds)
     return self._init_jit(key, self.touch_gains)
+
+  def init_ahead(self, key: Optional[jax.Array] = None) -> tuple[TrainerState, Future]:
+    """`init`, split for a start: the state's shapes and shardings now, and the state itself in
+    a future. The program is traced and lowered here, in the caller's thread, and compiled and
+    run in a background thread (INIT_THREAD), so that its compile overlaps the tracing of the
+    chunk, which needs only the shapes (prepare takes them). The same program as `init`'s, so
+    the same entry of JAX's cache and the same state."""
+    self.memory_warning = memory.check(self)
+    if key is None:
+      key = seed_keys(self.cfg.train.seed, self.seeds)
+    lowered = self._init_jit.trace(key, self.touch_gains).lower()
+    shapes = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding,
+                                                         weak_type=x.weak_type), lowered.out_info)
+    return shapes, in_background(lambda: lowered.compile()(key, self.touch_gains), INIT_THREAD)
 
   def seen(self, touch_gain, obs):
     """The observation as the agent sees it: its touch entry times the seed's gain (a blind seed
