@@ -14,7 +14,9 @@ clock runs to the first row of eval.csv instead (the first evaluation's compile 
 train.py compiled it ahead, meanwhile: --compile_ahead). `resume` times a `--resume` of a run
 that first trained one chunk to its end (checkpoint and export included) through the same cache
 folder: launch to the resumed run's first new chunk, with every program the run needs already
-compiled once. The run folders and the cache folder are temporary.
+compiled once. Each start also prints train.py's own split of it (its `start-up:` line:
+init, programs, first chunk; training/loop.py's Startup). The run folders and the cache folder
+are temporary.
 """
 
 from __future__ import annotations

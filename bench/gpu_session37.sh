@@ -8,7 +8,7 @@
 # One warm-up process first, then cold and warm starts (bench/compile_time.py: launch to the first
 # train.csv row; cold = an empty cache folder and program store, warm = the folder the cold start
 # filled), in the order old new new old, each start its own process, one after another.
-#   carry: [".whl"] (with flatbuffers); old_tree/ travels as untracked files
+#   carry: [".whl", "old_tree"] (.whl with flatbuffers; old_tree/ is git-ignored, so only carry brings it)
 #   command: BUDGET=480 bash bench/gpu_session37.sh
 set -uo pipefail
 cd "$(dirname "$0")/.."

@@ -42,14 +42,17 @@ def main():
   # One trainer after another, each prepared (Trainer.prepare) as train.py prepares a run, so
   # that its programs are the ones tests/test_sharding.py's train.py run finds in the cache.
   four = Trainer(config(4, 4), env)
-  ts4 = four.init(key)
+  shapes4, ready4 = four.init_ahead(key)  # as the run loop starts (it lowers the chunk from the shapes)
+  ts4 = ready4.result()
   out.update(env_shards=len(ts4.env_state.obs.sharding.device_set),
              buffer_shards=len(ts4.buffer.data.obs.sharding.device_set),
              params_replicated=all(x.sharding.is_fully_replicated and len(x.sharding.device_set) == 4
                                    for x in jax.tree.leaves(ts4.agent.actor_params)),
              buffer_local_rows=[s.data.shape[0] for s in ts4.buffer.data.obs.addressable_shards])
   init4 = jax.device_get(params(ts4))
-  four.prepare(ts4, [8])
+  chunk_text = four.prepare(ts4, [8]).as_text()
+  # The shapes find the state's trace (trace_counts below) and lower to its text.
+  out["shapes_lower_as_state"] = four.train_chunk.lower(shapes4).as_text() == chunk_text
   for _ in range(3):
     ts4, m4 = four.train_chunk(ts4)
   at3 = jax.device_get(ts4)

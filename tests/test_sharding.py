@@ -31,6 +31,7 @@ def result():
 
 def test_state_is_split_over_the_devices(result):
   assert result["env_shards"] == 4 and result["buffer_shards"] == 4
+  assert result["shapes_lower_as_state"]  # Trainer.init_ahead's shapes carry the mesh's shardings
   assert result["buffer_local_rows"] == [256] * 4  # 1024 transitions, one replay group per device
   assert result["params_replicated"]
 

@@ -94,6 +94,7 @@ def test_the_evaluation_compiled_ahead_is_the_one_the_run_uses(full_run_and_trai
   with open(os.path.join(d, "eval.csv")) as f:
     assert len(list(csv.DictReader(f))) == 2  # at 200 steps and the final one
   assert trainer.traced_in == [threading.main_thread().name] and not trainer._eval_ready
+  assert trainer.trace_count == 1  # the chunk, lowered from the start state's shapes, never again
   # Compiled ahead, once each: the start state (init_ahead) and the evaluation, in their threads.
   assert sorted(trainer.compiled_in) == sorted([INIT_THREAD, COMPILE_THREAD])
 
@@ -302,6 +303,7 @@ def test_the_start_state_ahead_is_inits_and_lowers_the_same_chunk():
   state = ready.result()
   assert all(isinstance(x, jax.ShapeDtypeStruct) for x in jax.tree.leaves(shapes))
   assert tr.train_chunk.lower(shapes).as_text() == tr.train_chunk.lower(state).as_text()
+  assert tr.trace_count == 1  # jit's own key: the state reused the trace of its shapes
   assert program_store.signature((shapes,)) == program_store.signature((state,))
   for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(tr.init()), strict=True):
     np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

@@ -144,8 +144,9 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
   exclude = () if tc.checkpoint_buffer else ("buffer",)
   best = Selection(tc.select_on, seeds)
   best_path = os.path.join(ckpt_dir, "best.json")
-  if resume:
+  if resume:  # the fresh state is only restore's template: dropped with the future, not kept beside
     ts, _ = checkpoint.restore(ckpt_dir, ts_ready.result())
+    ts_ready = None
     best.load(best_path)
     t_start -= best.wall_s
     prog.note(f"resumed from checkpoint at {int(np.max(ts.env_steps)):,} env steps")
@@ -156,8 +157,8 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
   store = ProgramStore(programs) if programs and tc.devices == 1 else None  # one device (program_store.py)
   trainer.prepare(ts, [tc.eval_episodes, tc.heldout_episodes] if compile_ahead and max_chunks is None else [],
                   store=store)
-  if not resume:
-    ts = ts_ready.result()
+  if not resume:  # a failed compile or run of the start state surfaces here, after the traces
+    ts, ts_ready = ts_ready.result(), None
   startup.mark("programs")
   if not resume:  # a folder whose earlier run never reached a checkpoint: its logs start anew
     for name in ("train.csv", "eval.csv", "final.json"):

@@ -316,9 +316,12 @@ class Trainer:
     self.memory_warning = memory.check(self)
     if key is None:
       key = seed_keys(self.cfg.train.seed, self.seeds)
-    lowered = self._init_jit.trace(key, self.touch_gains).lower()
-    shapes = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding,
-                                                         weak_type=x.weak_type), lowered.out_info)
+    traced = self._init_jit.trace(key, self.touch_gains)
+    lowered = traced.lower()
+    # out_info has the shardings, the traced avals the weak types (which jit keys programs on).
+    shapes = jax.tree.map(lambda x, aval: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding,
+                                                               weak_type=aval.weak_type),
+                          lowered.out_info, traced.out_avals)
     return shapes, in_background(lambda: lowered.compile()(key, self.touch_gains), INIT_THREAD)
 
   def seen(self, touch_gain, obs):
