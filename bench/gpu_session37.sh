@@ -9,7 +9,7 @@
 # train.csv row; cold = an empty cache folder and program store, warm = the folder the cold start
 # filled), in the order old new new old, each start its own process, one after another.
 #   carry: [".whl", "old_tree"] (.whl with flatbuffers; old_tree/ is git-ignored, so only carry brings it)
-#   command: BUDGET=480 bash bench/gpu_session37.sh
+#   command: BUDGET=480 bash bench/gpu_session37.sh   (CACHES=cold: cold starts only, about 100 s each)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 source bench/gpu_lib.sh
@@ -17,6 +17,6 @@ source bench/gpu_lib.sh
 warm_up
 declare -A TREE=([old]=old_tree [new]=.)
 for name in old new new old; do
-  run 120 python3 "${TREE[$name]}/bench/compile_time.py" --preset gpu --caches cold,warm --tag "start_$name" --out "$CSV"
+  run 120 python3 "${TREE[$name]}/bench/compile_time.py" --preset gpu --caches "${CACHES:-cold,warm}" --tag "start_$name" --out "$CSV"
 done
 echo "done at $(( $(date +%s) - T0 )) s" | tee -a "$LOG"
