@@ -79,8 +79,7 @@ def first_row_s(cache: str, logdir: str, resume: bool = False) -> float:
       rows_before = len(f.read().splitlines()) - 1
   cmd = train_cmd(cache, logdir, *(("--resume", "--total_steps=1000000000") if resume else ()))
   t0 = time.perf_counter()
-  err_path = os.path.join(os.path.dirname(logdir), os.path.basename(logdir) + ".stderr")
-  out_path = err_path[:-len(".stderr")] + ".stdout"
+  err_path, out_path = logdir + ".stderr", logdir + ".stdout"  # beside the run folder
   err = open(err_path, "w")  # files, not pipes: a chatty child never blocks on a full pipe
   out = open(out_path, "w")
   proc = subprocess.Popen(cmd, stdout=out, stderr=err, text=True)

@@ -301,11 +301,13 @@ class Trainer:
   def init(self, key: Optional[jax.Array] = None) -> TrainerState:
     """The start state; `key` defaults to the config's seed(s) (a (seeds, 2) key array for
     several seeds)."""
-    # Before anything is allocated: refuse (MemoryError) a run that cannot fit the device.
+    return self._init_jit(self._start_key(key), self.touch_gains)
+
+  def _start_key(self, key: Optional[jax.Array]) -> jax.Array:
+    """init's and init_ahead's first step: refuse (MemoryError) a run that cannot fit the device
+    before anything is allocated, then the key, the config's seed(s) by default."""
     self.memory_warning = memory.check(self)
-    if key is None:
-      key = seed_keys(self.cfg.train.seed, self.seeds)
-    return self._init_jit(key, self.touch_gains)
+    return seed_keys(self.cfg.train.seed, self.seeds) if key is None else key
 
   def init_ahead(self, key: Optional[jax.Array] = None) -> tuple[TrainerState, Future]:
     """`init`, split for a start: the state's shapes and shardings now, and the state itself in
@@ -313,9 +315,7 @@ class Trainer:
     run in a background thread (INIT_THREAD), so that its compile overlaps the tracing of the
     chunk, which needs only the shapes (prepare takes them). The same program as `init`'s, so
     the same entry of JAX's cache and the same state."""
-    self.memory_warning = memory.check(self)
-    if key is None:
-      key = seed_keys(self.cfg.train.seed, self.seeds)
+    key = self._start_key(key)
     traced = self._init_jit.trace(key, self.touch_gains)
     lowered = traced.lower()
     # out_info has the shardings, the traced avals the weak types (which jit keys programs on).
