@@ -5,6 +5,7 @@ the difference of their means with its 95% Welch interval over seeds, and the ve
   python docs/science_table.py results/science_cpu/bias2cm results/science_cpu/default
   python docs/science_table.py --pool results/science_cpu/latency_confirm_a results/science_cpu/latency_confirm_b
   python docs/science_table.py --pool --rtol=0.001 results/science/spin5/runs/spin5 results/science/spin5_b/runs/spin5_b
+  python docs/science_table.py --pool --rtol=0.001 results/science/spin5/runs/spin5 results/science/spin5_b/runs/spin5_b results/science/spin5_c/runs/spin5_c
   python docs/science_table.py --study        # every verdict docs/science.md reports (STUDY)
 
 A cell is a `bench/train_seeds.py --blind_touch_seeds=N` run folder (final.json, config.json);
@@ -86,6 +87,7 @@ _LISTED = (
     Verdict("GPU", ("gpu_session8/horizon_both/tf32_horizon_both",), note="the default regime"),
     _gpu("spin5"),
     _gpu("spin5", "spin5_b", rtol=1e-3),  # 0.0872665 rad/s in the first program, 0.0873 in the second
+    _gpu("spin5", "spin5_b", "spin5_c", rtol=1e-3),  # the pre-registered 9 + 9 (session 37's amendment)
     _gpu("targetsize"), _gpu("fast"),
     *(_cpu(c, note=SCREENED if c in ("latency100ms", "bias2cm") else "")
       for c in ("bias2cm", "default", "noise2cm", "drift2cm", "rot3.5deg", "latency100ms", "hold10hz",
