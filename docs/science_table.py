@@ -5,7 +5,6 @@ the difference of their means with its 95% Welch interval over seeds, and the ve
   python docs/science_table.py results/science_cpu/bias2cm results/science_cpu/default
   python docs/science_table.py --pool results/science_cpu/latency_confirm_a results/science_cpu/latency_confirm_b
   python docs/science_table.py --pool --rtol=0.001 results/science/spin5/runs/spin5 results/science/spin5_b/runs/spin5_b
-  python docs/science_table.py --pool --rtol=0.001 results/science/spin5/runs/spin5 results/science/spin5_b/runs/spin5_b results/science/spin5_c/runs/spin5_c
   python docs/science_table.py --study        # every verdict docs/science.md reports (STUDY)
 
 A cell is a `bench/train_seeds.py --blind_touch_seeds=N` run folder (final.json, config.json);

@@ -239,7 +239,8 @@ def test_the_study_table_prints_every_verdict_from_any_folder(capsys, monkeypatc
   assert out.count("| GPU: ") == 2 * gpu  # the verdicts' table and the gentleness table
   assert "| CPU: novel + novel_b + novel_c + novel_d (pooled) |" in out
   assert "| CPU: latency100ms (screen cell: the confirmation below decides) |" in out
-  assert "spin5 + spin5_b + spin5_c (pooled): pooled across env.randomization.target_ang_vel_max: 0.0872665 vs 0.0873" in out
+  assert ("spin5 + spin5_b + spin5_c (pooled): pooled across env.randomization.target_ang_vel_max: "
+          "0.0872665 vs 0.0873") in out
 
 
 @pytest.mark.parametrize("argv, words", [
