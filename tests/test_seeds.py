@@ -48,7 +48,7 @@ def test_seed_axis_equals_separate_runs():
   for i, one_seed in ((0, tiny(1)), (1, tiny(1, blind_touch_seeds=1))):
     tr1 = Trainer(one_seed, env)
     ts1 = tr1.init(jax.random.fold_in(jax.random.PRNGKey(0), i))
-    tr1.prepare(ts1)  # lowered as a run lowers it: tiny(1) is tests/test_program_store.py's chunk, cached
+    tr1.prepare(ts1)  # lowered as a run lowers it: tiny(1) is tests/test_training.py's run, cached
     for _ in range(3):
       ts1, _ = tr1.train_chunk(ts1)
     for a, b in zip(jax.tree.leaves(tr1.policy_params(ts1)), jax.tree.leaves(tr2.policy_params(ts2))):

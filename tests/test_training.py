@@ -27,14 +27,16 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # the plain jit's, so with it each train.py here would compile again what the in-process runs of
 # the same config (this file, tests/test_run_safety.py, test_selection.py) have in the persistent
 # cache. tests/test_commands.py turns it back on where the store is what is tested.
-TINY_FLAGS = ["--preset=cpu", "--num_envs=4", "--iters_per_chunk=25", "--total_steps=300",
+TINY_FLAGS = ["--preset=cpu", "--tactile=true", "--num_envs=4", "--iters_per_chunk=25", "--total_steps=300",
               "--learning_starts=100", "--batch_size=32", "--buffer_size=1000", "--hidden=32,32",
               "--eval_episodes=4", "--eval_every=200", "--checkpoint_every=100", "--progress=false",
               "--store_programs=false"]
 
 
-def tiny_config(tactile=False, **train):
-  """TINY_FLAGS' run as a RunConfig; `train` replaces TrainConfig fields."""
+def tiny_config(tactile=True, **train):
+  """TINY_FLAGS' run as a RunConfig; `train` replaces TrainConfig fields. Tactile, as the runs of
+  tests/test_program_store.py and test_seeds.py must be (a blind arm needs touch), so that all of
+  them share this one program (compiled once per suite, then served by the persistent cache)."""
   return preset("cpu", env={"tactile": tactile},
                 agent={"learning_starts": 100, "batch_size": 32, "buffer_size": 1000,
                      "actor_hidden": (32, 32), "critic_hidden": (32, 32)},
@@ -119,7 +121,7 @@ def test_short_run_writes_logs_checkpoint_and_policies(full_run):
   assert kept == [100, 200, 300]  # checkpoint_every=100, keep_checkpoints=3 (cpu preset)
   assert summary["episodes"] == 4 and 0 <= summary["success_rate"] <= 1
   meta = policy_lib.load_policy(os.path.join(d, "policy_final")).meta
-  assert meta["obs_size"] == 39 and not meta["tactile"] and meta["trained_env_steps"] == 300
+  assert meta["obs_size"] == 40 and meta["tactile"] and meta["trained_env_steps"] == 300
   assert os.path.getsize(os.path.join(d, "policy_final", "actor.msgpack")) < 100_000
 
 
@@ -139,8 +141,8 @@ def test_eval_cli_loads_the_exported_policy(full_run):
               "--target_spin_deg=5", "--target_mass_range=1,10", "--obs_noise_scale=2")
   assert r.returncode == 0, r.stderr
   assert "success rate" in r.stdout and "95% CI" in r.stdout
-  r = run_cli("eval.py", f"--policy={d}/policy_final", "--tactile=true")
-  assert r.returncode == 2 and "non-tactile policy" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+  r = run_cli("eval.py", f"--policy={d}/policy_final", "--tactile=false")
+  assert r.returncode == 2 and "is a tactile policy" in r.stderr and len(r.stderr.strip().splitlines()) == 1
   r = run_cli("eval.py", "--policy=/nonexistent/policy")
   assert r.returncode == 2 and "not an exported policy" in r.stderr
 
@@ -213,7 +215,7 @@ def test_refusals_are_one_line_messages(full_run, tmp_path):
   assert r.returncode == 2 and "--actor_hidden must be comma-separated ints" in r.stderr
   r = run_cli("train.py", "--gamma=1.5")
   assert r.returncode == 2 and "gamma" in r.stderr
-  r = run_cli("train.py", *TINY_FLAGS, "--tactile=true", "--resume", f"--logdir={d}")
+  r = run_cli("train.py", *TINY_FLAGS, "--tactile=false", "--resume", f"--logdir={d}")
   assert r.returncode == 2 and "different configuration" in r.stderr and "tactile" in r.stderr
 
 
@@ -247,7 +249,7 @@ def test_corrupt_checkpoint_and_policy_are_refused(full_run, tmp_path):
   with pytest.raises(checkpoint.CheckpointError, match="unknown network_precision 'fp8'"):
     policy_lib.load_policy(os.path.join(d, "policy_best"))
   # A checkpoint restored into another run's state shape is refused by the manifest check.
-  other = Trainer(tiny_config(tactile=True), CaptureEnv(tiny_config(tactile=True).env))
+  other = Trainer(tiny_config(tactile=False), CaptureEnv(tiny_config(tactile=False).env))
   with pytest.raises(checkpoint.CheckpointError, match="another config"):
     checkpoint.restore(os.path.join(d_src, "checkpoints"), other.init(jax.random.PRNGKey(0)))
 
