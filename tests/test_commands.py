@@ -55,7 +55,7 @@ def test_compile_cache_flag_fills_a_folder_and_a_cached_start_learns_the_same(tm
   assert sorted(os.listdir(cache / "programs")) == programs
   assert len(rows[0]) >= 3 and rows[0] == rows[1]  # all but the timings
   # A resume feeds a restored checkpoint to the stored chunk: it must fit it (no fallback to
-  # tracing, no new program). The other tests' train.py runs keep the store off (TINY_FLAGS).
+  # tracing, no new program).
   r = run_cli("train.py", *TINY_FLAGS, "--store_programs=true", f"--logdir={tmp_path / 'run1'}",
               f"--compile_cache={cache}", "--total_steps=400", "--resume", env=env_free)
   assert r.returncode == 0, r.stderr[-2000:]

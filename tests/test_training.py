@@ -23,14 +23,13 @@ from mjx_capture.training import loop as runner
 from mjx_capture.training.trainer import COMPILE_THREAD, INIT_THREAD, Trainer
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-# tiny_config() as flags. The program store is off: its exported programs are other programs than
-# the plain jit's, so with it each train.py here would compile again what the in-process runs of
-# the same config (this file, tests/test_run_safety.py, test_selection.py) have in the persistent
-# cache. tests/test_commands.py turns it back on where the store is what is tested.
+# tiny_config() as flags, with the program store on (train.py's default): the first train.py run
+# here exports the chunk and the evaluation to the store beside the persistent cache, and the later
+# ones load them instead of tracing (their compile served by the cache; tests/test_program_store.py
+# exports the same programs). The in-process runs of the same config trace with plain jit.
 TINY_FLAGS = ["--preset=cpu", "--tactile=true", "--num_envs=4", "--iters_per_chunk=25", "--total_steps=300",
               "--learning_starts=100", "--batch_size=32", "--buffer_size=1000", "--hidden=32,32",
-              "--eval_episodes=4", "--eval_every=200", "--checkpoint_every=100", "--progress=false",
-              "--store_programs=false"]
+              "--eval_episodes=4", "--eval_every=200", "--checkpoint_every=100", "--progress=false"]
 
 
 def tiny_config(tactile=True, **train):
