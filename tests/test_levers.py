@@ -262,11 +262,12 @@ def test_nstep_one_equals_plain_sampling_and_the_config_guards_the_window():
 @pytest.mark.parametrize("atoms", [0, 51])
 def test_nstep_trains_through_the_trainer(atoms):
   """n_step = 3 in the real trainer (with a scalar and a distributional critic): the buffer keeps
-  episode ends, updates run, losses are finite."""
+  episode ends, updates run, losses are finite. The scalar critic's run is the 39-D agent's (no
+  touch), the paper's non-tactile arm: the only test that trains it (the tiny runs have touch)."""
   from mjx_capture.task.env import CaptureEnv
   from mjx_capture.training.trainer import Trainer
 
-  cfg = preset("cpu", env={"tactile": True, "episode_length": 30, "reward": {"success_steps": 10}},
+  cfg = preset("cpu", env={"tactile": atoms != 0, "episode_length": 30, "reward": {"success_steps": 10}},
                agent={"learning_starts": 48, "batch_size": 32, "buffer_size": 1000, "n_step": 3,
                       "actor_hidden": (32, 32), "critic_hidden": (32, 32), "utd": 0.5, "critic_atoms": atoms},
                train={"num_envs": 4, "iters_per_chunk": 40, "total_steps": 400})
@@ -275,6 +276,7 @@ def test_nstep_trains_through_the_trainer(atoms):
   ts, m = tr.train_chunk(ts)
   assert ts.buffer.data.last is not None and float(ts.buffer.data.last.sum()) >= 4  # 160 steps: ends
   assert int(ts.agent.updates) > 0 and np.isfinite(float(m["critic_loss"]))
+  assert ts.buffer.data.obs.shape[-1] == (40 if atoms else 39)
 
 
 def test_network_precision_reaches_every_network_product_and_only_those():
