@@ -171,7 +171,7 @@ def test_a_trainer_from_the_store_does_not_trace_and_computes_what_jit_does(tmp_
   traced, and both give bitwise what a trainer without a store computes."""
   from test_training import tiny_config
 
-  cfg = tiny_config(tactile=True)
+  cfg = tiny_config()  # the tiny run's config (tactile): test_training.py's run has its programs compiled
   env = CaptureEnv(cfg.env)
   eval_key = jax.random.PRNGKey(3)
 
@@ -203,7 +203,7 @@ def test_the_fields_left_out_of_the_key_do_not_change_the_chunk():
 
   from mjx_capture.config import UNTRACED_TRAIN_FIELDS, preset
 
-  cfg = tiny_config(tactile=True)
+  cfg = tiny_config()
   changed = {"seed": 7, "total_steps": 12_345, "eval_every": 999, "eval_episodes": 9, "heldout_episodes": 33,
              "checkpoint_every": 77, "keep_checkpoints": 5, "time_limit_s": 11.0, "select_on": "clean_success_rate"}
   assert set(changed) == set(UNTRACED_TRAIN_FIELDS)
