@@ -73,3 +73,71 @@ def enable(folder: Optional[str] = None) -> Optional[str]:
     return None
   os.environ["XLA_FLAGS"] = f"{flags} {LOAD_FLAG}={path}".strip()
   return path
+
+
+def _entries(text: str) -> list[str]:
+  """The top-level `entries { ... }` blocks of an AutotuneResults textproto, in order (XLA writes
+  one per line group, opening and closing at column 0)."""
+  blocks, current = [], None
+  for line in text.splitlines():
+    if current is None:
+      if line.startswith("entries {"):
+        current = [line]
+      elif line.strip():
+        raise ValueError(f"not an autotuning results file: unexpected line {line.strip()[:60]!r}")
+    else:
+      current.append(line)
+      if line == "}":
+        blocks.append("\n".join(current))
+        current = None
+  if current is not None:
+    raise ValueError("not an autotuning results file: an entry is not closed")
+  return blocks
+
+
+def _key(block: str) -> tuple[str, ...]:
+  """What XLA keys an entry on: the card's hash, the HLO fingerprint and the code generator."""
+  fields = ("device", "hlo_fingerprint", "codegen_version")
+  found = {}
+  for line in block.splitlines():
+    name, _, value = line.strip().partition(": ")
+    if name in fields and name not in found:
+      found[name] = value.strip('"')
+  if "device" not in found or "hlo_fingerprint" not in found:
+    raise ValueError("not an autotuning results file: an entry has no device or hlo_fingerprint")
+  return tuple(found.get(f, "") for f in fields)
+
+
+def merge(*texts: str) -> str:
+  """One results file from several (e.g. the shipped one and a new card's dump): every entry
+  once, the first text's where two share a key, in the order met. A card is added to the file by
+  `python -m mjx_capture.autotune SHIPPED DUMP... > MERGED`."""
+  seen, kept = set(), []
+  for text in texts:
+    for block in _entries(text):
+      key = _key(block)
+      if key not in seen:
+        seen.add(key)
+        kept.append(block)
+  return "".join(block + "\n" for block in kept)
+
+
+def devices(text: str) -> dict[str, int]:
+  """Entries per card hash in a results file."""
+  counts: dict[str, int] = {}
+  for block in _entries(text):
+    device = _key(block)[0]
+    counts[device] = counts.get(device, 0) + 1
+  return counts
+
+
+if __name__ == "__main__":
+  import sys
+
+  if len(sys.argv) < 2:
+    sys.exit("usage: python -m mjx_capture.autotune FILE... > MERGED (merges autotuning results files)")
+  try:
+    parts = [open(p).read() for p in sys.argv[1:]]
+    sys.stdout.write(merge(*parts))
+  except (OSError, ValueError) as err:
+    sys.exit(f"mjx_capture.autotune: {err}")
