@@ -1,6 +1,7 @@
 """The shipped GEMM autotuning results (mjx_capture/autotune.py): which file a start loads, when
-it loads none, and that what ships is XLA's results format for the pinned jaxlib. (Whether loading
-them shortens a cold start on the card is a benchmark: bench/gpu_session39.sh, bench/RESULTS.md.)"""
+it loads none, that what ships is XLA's results format for the pinned jaxlib, and how another
+card's results are merged in. (Whether loading them shortens a cold start on the card is a
+benchmark: bench/gpu_session39.sh and gpu_session40.sh, bench/RESULTS.md.)"""
 
 import os
 import re
@@ -114,3 +115,56 @@ def test_xla_on_the_cpu_starts_with_the_flag():
   r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
                      env={**os.environ, "XLA_FLAGS": f"{autotune.LOAD_FLAG}={path}", "JAX_PLATFORMS": "cpu"})
   assert r.returncode == 0 and r.stdout.strip() == "3.0", r.stderr[-2000:]
+
+
+def _entry(device: str, fingerprint: str, backend: str = "NATIVE_EMITTER") -> str:
+  return (f'entries {{\n  key {{\n    target {{\n      device: "{device}"\n      hlo_fingerprint: "{fingerprint}"\n'
+          f'    }}\n    environment {{\n      codegen_version: "fe9062d0fff82a66"\n    }}\n  }}\n'
+          f'  value {{\n    optimal_config {{\n      backend: {backend}\n    }}\n  }}\n}}\n')
+
+
+def test_merging_keeps_every_entry_once_and_the_first_files_choice():
+  """A new card's dump merged into the shipped file (bench/gpu_session40.sh): the other card's
+  entries are added, an entry both hold (same card, fusion and code generator) stays the first's."""
+  shipped = _entry("aa", "01") + _entry("aa", "02")
+  dump = _entry("bb", "01") + _entry("aa", "02", backend="CUBLAS") + _entry("bb", "03")
+  merged = autotune.merge(shipped, dump)
+  assert merged == shipped + _entry("bb", "01") + _entry("bb", "03")
+  assert autotune.devices(merged) == {"aa": 2, "bb": 2}
+  assert autotune.merge(merged, shipped, dump) == merged  # merging again adds nothing
+
+
+def glob_files(folder):
+  return [os.path.join(folder, n) for n in os.listdir(folder) if n.endswith(".textproto")]
+
+
+def test_the_shipped_file_merges_with_itself_unchanged():
+  path = sorted(glob_files(autotune.FOLDER))[0]
+  text = open(path).read()
+  assert autotune.merge(text, text) == text
+  counts = autotune.devices(text)
+  assert sum(counts.values()) == len(re.findall(r"^entries \{$", text, flags=re.M))
+  assert set(counts) == set(re.findall(r'device: "([0-9a-f]+)"', text))
+
+
+@pytest.mark.parametrize("text, problem", [
+    ("# a comment\n", "unexpected line"),
+    (_entry("aa", "01")[:-2], "not closed"),
+    ("entries {\n  value {\n  }\n}\n", "no device or hlo_fingerprint"),
+])
+def test_a_file_that_is_not_autotuning_results_is_refused(text, problem):
+  with pytest.raises(ValueError, match=problem):
+    autotune.merge(text)
+
+
+def test_the_merge_command_writes_the_merged_file_or_one_line(tmp_path):
+  a, b = tmp_path / "a.textproto", tmp_path / "b.textproto"
+  a.write_text(_entry("aa", "01"))
+  b.write_text(_entry("bb", "01"))
+  cmd = [sys.executable, "-m", "mjx_capture.autotune"]
+  r = subprocess.run([*cmd, str(a), str(b)], capture_output=True, text=True, timeout=60, cwd=ROOT)
+  assert r.returncode == 0 and r.stdout == _entry("aa", "01") + _entry("bb", "01"), r.stderr
+  for args, problem in (([str(a), str(tmp_path / "none")], "No such file"), ([str(a), os.path.join(ROOT, "README.md")],
+                        "unexpected line"), ([], "usage")):
+    r = subprocess.run([*cmd, *args], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert r.returncode != 0 and problem in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
