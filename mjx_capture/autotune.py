@@ -11,17 +11,20 @@ it found (`--xla_gpu_dump_autotune_results_to`) and read them back
 the fusion's HLO fingerprint and the code generator's version, so one file can hold the entries
 of every card measured, and a card it does not hold finds none. The format and the keys belong to
 one XLA release, so the file is named for the jaxlib it was written with
-(`autotune_results/jaxlib-<version>.textproto`) and another jaxlib loads none. On an H200
-(session 39, bench/RESULTS.md) a cold start of `train.py --preset=gpu` reached its first chunk
-in 48.0 s with the file against 73.3 and 73.8 s without it.
+(`autotune_results/jaxlib-<version>.textproto`) and another jaxlib loads none. A cold start of
+`train.py --preset=gpu` reached its first chunk in 48.0 s with the file against 73.3 and 73.8 s
+without it on an H200 (session 39), and in 42.5 and 29.0 s against 45.5 and 48.4 s on an H100
+(session 40; bench/RESULTS.md).
 
-What ships: the 448 entries of `--preset=gpu`'s programs on an NVIDIA H200 (422 choose a
-fusion's emitter, 26 a matrix product's kernel) under `XLA_FLAGS=--xla_gpu_triton_gemm_any=true`
-(README's GPU setting; other flags fuse differently), written by `bench/gpu_session39.sh`
-($OUT/autotune.textproto). An edit of the learner or the env changes some fusions, whose entries
-then miss and are autotuned as before; a start on another card (an H100) finds none of its own.
-To add a card or refresh the file, run that script on it and merge the entries (the file is a
-list of `entries { ... }` blocks) into the one for the jaxlib.
+What ships: the entries of `--preset=gpu`'s programs on two cards, under
+`XLA_FLAGS=--xla_gpu_triton_gemm_any=true` (README's GPU setting; other flags fuse differently):
+an NVIDIA H200's 448 (bench/gpu_session39.sh) and an NVIDIA H100 80GB HBM3's 449
+(bench/gpu_session40.sh), each about 420 choices of a fusion's emitter and 26 of a matrix
+product's kernel. An edit of the learner or the env changes some fusions, whose entries then
+miss and are autotuned as before; a card the file lacks finds none of its own and starts as
+without it (an H100 given the H200's entries alone did, session 40). To add a card or refresh
+the file, run bench/gpu_session40.sh on it and merge its dump into the file for the jaxlib:
+`python -m mjx_capture.autotune SHIPPED DUMP > MERGED` (merge, below).
 
 On with JAX's persistent cache (compile_cache.enable), off with `--compile_cache=` or where
 $XLA_FLAGS already sets an autotuning option itself: `--xla_gpu_autotune_level=4`, XLA's default
