@@ -37,6 +37,7 @@ the file shipped miss once, and two checkouts (two paths) no longer share entrie
 from __future__ import annotations
 
 import os
+import sys
 from typing import Optional
 
 FOLDER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "autotune_results")
@@ -134,13 +135,24 @@ def devices(text: str) -> dict[str, int]:
   return counts
 
 
-if __name__ == "__main__":
-  import sys
-
-  if len(sys.argv) < 2:
-    sys.exit("usage: python -m mjx_capture.autotune FILE... > MERGED (merges autotuning results files)")
+def main(argv: list[str]) -> int:
+  """`python -m mjx_capture.autotune FILE...`: the files merged, to stdout."""
+  if not argv or any(a.startswith("-") for a in argv):
+    raise SystemExit("usage: python -m mjx_capture.autotune FILE... > MERGED (merges XLA autotuning results files)")
   try:
-    parts = [open(p).read() for p in sys.argv[1:]]
-    sys.stdout.write(merge(*parts))
-  except (OSError, ValueError) as err:
-    sys.exit(f"mjx_capture.autotune: {err}")
+    texts = []
+    for path in argv:
+      with open(path) as f:
+        texts.append(f.read())
+    merged = merge(*texts)
+  except (OSError, UnicodeDecodeError, ValueError) as err:
+    raise SystemExit(f"mjx_capture.autotune: {err}") from None
+  sys.stdout.write(merged)
+  return 0
+
+
+if __name__ == "__main__":
+  from mjx_capture import cli
+
+  with cli.reader_may_stop_early():
+    raise SystemExit(main(sys.argv[1:]))
