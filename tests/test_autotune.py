@@ -164,7 +164,9 @@ def test_the_merge_command_writes_the_merged_file_or_one_line(tmp_path):
   cmd = [sys.executable, "-m", "mjx_capture.autotune"]
   r = subprocess.run([*cmd, str(a), str(b)], capture_output=True, text=True, timeout=60, cwd=ROOT)
   assert r.returncode == 0 and r.stdout == _entry("aa", "01") + _entry("bb", "01"), r.stderr
+  binary = tmp_path / "results.pb"  # the binary form XLA also writes (a .pb name): not this text
+  binary.write_bytes(b"\n\x8f\xd0\xff" * 8)
   for args, problem in (([str(a), str(tmp_path / "none")], "No such file"), ([str(a), os.path.join(ROOT, "README.md")],
-                        "unexpected line"), ([], "usage")):
+                        "unexpected line"), ([str(binary)], "decode"), ([], "usage"), (["--help"], "usage")):
     r = subprocess.run([*cmd, *args], capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode != 0 and problem in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
