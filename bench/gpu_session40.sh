@@ -4,12 +4,14 @@
 # (bench/compile_time.py: launch to the first train.csv row, an empty cache folder and program
 # store each time), each its own process:
 #   dump    autotunes and writes this card's results (--xla_gpu_dump_autotune_results_to);
-#   h200    the committed file (the H200's entries only) where the package ships it: this card
-#           finds none of its own, so it should start as a plain one does;
+#   shipped the committed file where the package ships it (in session 40's call the H200's
+#           entries only, rows `autotune_h200`: a card without entries of its own in it should
+#           start as a plain one does);
 #   merged  the committed file merged with this card's dump (python -m mjx_capture.autotune),
 #           what would ship next, found through compile_cache.enable as a user's start finds it;
 #   plain   no file.
-# in the order dump h200 merged plain merged plain, as the budget allows.
+# in the order dump shipped merged plain merged plain, as the budget allows. The first starts of a
+# fresh machine ran 20 s slower whatever they loaded (session 40): compare within a phase.
 #   carry: [".whl"] (with flatbuffers);  command: BUDGET=560 bash bench/gpu_session40.sh (session 40's call)
 # Comes back: $OUT/log.txt, $OUT/results.csv (rows compile_gpu/autotune_*), $OUT/autotune.textproto
 # (this card's dump) and $OUT/merged.textproto.
@@ -31,14 +33,14 @@ start() {  # start TAG EXTRA_XLA_FLAGS
 }
 start autotune_dump "--xla_gpu_dump_autotune_results_to=$AT"
 [[ -s $AT ]] || { echo "no autotuning results written" | tee -a "$LOG"; exit 4; }
-python3 -m mjx_capture.autotune "$BEFORE" "$AT" > "$OUT/merged.textproto" || exit 4
+python3 -m mjx_capture.autotune "$BEFORE" "$AT" --out="$OUT/merged.textproto" || exit 4
 python3 -c "
 from mjx_capture import autotune
 for name in ('$BEFORE', '$AT', '$OUT/merged.textproto'):
   print(name.rsplit('/', 1)[-1], 'entries per card:', autotune.devices(open(name).read()))" 2>&1 | tee -a "$LOG"
-for mode in h200 merged plain merged plain; do
+for mode in shipped merged plain merged plain; do
   case $mode in
-    h200) cp "$BEFORE" "$SHIP" ;;
+    shipped) cp "$BEFORE" "$SHIP" ;;
     merged) cp "$OUT/merged.textproto" "$SHIP" ;;
     plain) rm -f "$SHIP" ;;
   esac

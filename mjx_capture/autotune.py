@@ -22,9 +22,10 @@ an NVIDIA H200's 448 (bench/gpu_session39.sh) and an NVIDIA H100 80GB HBM3's 449
 (bench/gpu_session40.sh), each about 420 choices of a fusion's emitter and 26 of a matrix
 product's kernel. An edit of the learner or the env changes some fusions, whose entries then
 miss and are autotuned as before; a card the file lacks finds none of its own and starts as
-without it (an H100 given the H200's entries alone did, session 40). To add a card or refresh
-the file, run bench/gpu_session40.sh on it and merge its dump into the file for the jaxlib:
-`python -m mjx_capture.autotune SHIPPED DUMP > MERGED` (merge, below).
+without it (an H100 given the H200's entries alone started as one given none, one start each,
+session 40). To add a card, run bench/gpu_session40.sh on it and merge its dump into the file
+for the jaxlib: `python -m mjx_capture.autotune SHIPPED DUMP --out=SHIPPED` (merge, below, also
+says how to refresh a card).
 
 On with JAX's persistent cache (compile_cache.enable), off with `--compile_cache=` or where
 $XLA_FLAGS already sets an autotuning option itself: `--xla_gpu_autotune_level=4`, XLA's default
@@ -81,7 +82,7 @@ def enable(folder: Optional[str] = None) -> Optional[str]:
 
 def _entries(text: str) -> list[str]:
   """The top-level `entries { ... }` blocks of an AutotuneResults textproto, in order (XLA writes
-  one per line group, opening and closing at column 0)."""
+  each one opening and closing at column 0, its fields indented)."""
   blocks, current = [], None
   for line in text.splitlines():
     if current is None:
@@ -89,9 +90,11 @@ def _entries(text: str) -> list[str]:
         current = [line]
       elif line.strip():
         raise ValueError(f"not an autotuning results file: unexpected line {line.strip()[:60]!r}")
+    elif line.startswith("entries {"):
+      raise ValueError("not an autotuning results file: an entry is not closed")
     else:
       current.append(line)
-      if line == "}":
+      if line.rstrip() == "}":
         blocks.append("\n".join(current))
         current = None
   if current is not None:
@@ -99,23 +102,31 @@ def _entries(text: str) -> list[str]:
   return blocks
 
 
-def _key(block: str) -> tuple[str, ...]:
-  """What XLA keys an entry on: the card's hash, the HLO fingerprint and the code generator."""
-  fields = ("device", "hlo_fingerprint", "codegen_version")
-  found = {}
-  for line in block.splitlines():
-    name, _, value = line.strip().partition(": ")
-    if name in fields and name not in found:
-      found[name] = value.strip('"')
-  if "device" not in found or "hlo_fingerprint" not in found:
-    raise ValueError("not an autotuning results file: an entry has no device or hlo_fingerprint")
-  return tuple(found.get(f, "") for f in fields)
+def _key(block: str) -> tuple[str, str]:
+  """(the card's hash, the entry's whole `key { ... }` as one line): XLA looks an entry up by
+  all of its key (the card, the HLO fingerprint, the code generator's version, and whatever a
+  later release adds), so two entries are one where the whole key is the same."""
+  lines = block.splitlines()
+  start = next((i for i, ln in enumerate(lines) if ln.strip() == "key {"), None)
+  if start is None:
+    raise ValueError("not an autotuning results file: an entry has no key")
+  depth, key = 0, []
+  for ln in lines[start:]:
+    key.append(ln.strip())
+    depth += ln.count("{") - ln.count("}")
+    if depth == 0:
+      break
+  fields = dict(ln.partition(": ")[::2] for ln in key if ": " in ln)
+  if "device" not in fields or "hlo_fingerprint" not in fields:
+    raise ValueError("not an autotuning results file: an entry's key has no device or hlo_fingerprint")
+  return fields["device"].strip('"'), " ".join(key)
 
 
 def merge(*texts: str) -> str:
-  """One results file from several (e.g. the shipped one and a new card's dump): every entry
-  once, the first text's where two share a key, in the order met. A card is added to the file by
-  `python -m mjx_capture.autotune SHIPPED DUMP... > MERGED`."""
+  """One results file from several: every entry once, in the order met, the first text's where
+  two share a key. To add a card: `python -m mjx_capture.autotune SHIPPED DUMP --out=SHIPPED`.
+  To refresh a card already in the file, put its new dump first (DUMP SHIPPED): its new choices
+  win, and the entries of fusions it no longer compiles stay (never looked up; the file grows)."""
   seen, kept = set(), []
   for text in texts:
     for block in _entries(text):
@@ -135,19 +146,39 @@ def devices(text: str) -> dict[str, int]:
   return counts
 
 
+USAGE = "usage: python -m mjx_capture.autotune FILE... [--out=PATH] (merges XLA autotuning results files)"
+
+
 def main(argv: list[str]) -> int:
-  """`python -m mjx_capture.autotune FILE...`: the files merged, to stdout."""
-  if not argv or any(a.startswith("-") for a in argv):
-    raise SystemExit("usage: python -m mjx_capture.autotune FILE... > MERGED (merges XLA autotuning results files)")
-  try:
-    texts = []
-    for path in argv:
-      with open(path) as f:
+  """`python -m mjx_capture.autotune FILE... [--out=PATH]`: the files merged, to PATH (written
+  whole, then renamed over it, so PATH may be one of the FILEs) or to stdout. Exit 2 with one
+  line on stderr for bad input."""
+  out = next((a[len("--out="):] for a in argv if a.startswith("--out=")), None)
+  paths = [a for a in argv if not a.startswith("--out=")]
+  if not paths or any(a.startswith("-") for a in paths) or out == "":
+    print(USAGE, file=sys.stderr)
+    return 2
+  texts = []
+  for path in paths:
+    try:
+      with open(path, encoding="utf-8") as f:
         texts.append(f.read())
-    merged = merge(*texts)
-  except (OSError, UnicodeDecodeError, ValueError) as err:
-    raise SystemExit(f"mjx_capture.autotune: {err}") from None
-  sys.stdout.write(merged)
+      merge(texts[-1])  # each file checked on its own, so that an error names it
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+      print(f"mjx_capture.autotune: {path}: {err}", file=sys.stderr)
+      return 2
+  merged = merge(*texts)
+  if out is None:
+    sys.stdout.write(merged)
+    return 0
+  try:
+    tmp = f"{out}.tmp{os.getpid()}"
+    with open(tmp, "w", encoding="utf-8") as f:
+      f.write(merged)
+    os.replace(tmp, out)
+  except OSError as err:
+    print(f"mjx_capture.autotune: cannot write {out}: {err}", file=sys.stderr)
+    return 2
   return 0
 
 

@@ -132,29 +132,47 @@ def test_merging_keeps_every_entry_once_and_the_first_files_choice():
   assert merged == shipped + _entry("bb", "01") + _entry("bb", "03")
   assert autotune.devices(merged) == {"aa": 2, "bb": 2}
   assert autotune.merge(merged, shipped, dump) == merged  # merging again adds nothing
+  # A refresh puts the new dump first: its choice wins.
+  assert autotune.merge(dump, shipped) == dump + _entry("aa", "01")
+  # The whole key decides: another code generator's entry for the same card and fusion is its own.
+  other = _entry("aa", "01").replace("fe9062d0fff82a66", "0123456789abcdef")
+  assert autotune.merge(shipped, other) == shipped + other
 
 
-def glob_files(folder):
-  return [os.path.join(folder, n) for n in os.listdir(folder) if n.endswith(".textproto")]
+def _shipped_files():
+  return sorted(os.path.join(autotune.FOLDER, n) for n in os.listdir(autotune.FOLDER) if n.endswith(".textproto"))
 
 
-def test_the_shipped_file_merges_with_itself_unchanged():
-  path = sorted(glob_files(autotune.FOLDER))[0]
-  text = open(path).read()
-  assert autotune.merge(text, text) == text
-  counts = autotune.devices(text)
-  assert sum(counts.values()) == len(re.findall(r"^entries \{$", text, flags=re.M))
-  assert set(counts) == set(re.findall(r'device: "([0-9a-f]+)"', text))
+def test_the_shipped_file_holds_both_cards_and_merges_with_itself_unchanged():
+  """Each shipped file is its own merge (no entry twice), counted as a regex counts it; the
+  jaxlib's holds the H200's and the H100's entries (sessions 39 and 40)."""
+  for path in _shipped_files():
+    with open(path) as f:
+      text = f.read()
+    assert autotune.merge(text, text) == text, path
+    counts = autotune.devices(text)
+    assert sum(counts.values()) == len(re.findall(r"^entries \{$", text, flags=re.M))
+    assert set(counts) == set(re.findall(r'device: "([0-9a-f]+)"', text))
+  with open(os.path.join(autotune.FOLDER, "jaxlib-0.11.2.textproto")) as f:
+    counts = autotune.devices(f.read())
+  assert counts == {"ed0e56ab8b2a0ecb": 448, "699b92c0fb30cb16": 449}  # H200, H100 80GB HBM3
 
 
 @pytest.mark.parametrize("text, problem", [
     ("# a comment\n", "unexpected line"),
     (_entry("aa", "01")[:-2], "not closed"),
-    ("entries {\n  value {\n  }\n}\n", "no device or hlo_fingerprint"),
+    (_entry("aa", "01")[:-2] + _entry("aa", "02"), "not closed"),  # an entry opened inside one
+    ("entries {\n  value {\n  }\n}\n", "no key"),
+    ("entries {\n  key {\n    target {\n    }\n  }\n}\n", "no device or hlo_fingerprint"),
 ])
 def test_a_file_that_is_not_autotuning_results_is_refused(text, problem):
   with pytest.raises(ValueError, match=problem):
     autotune.merge(text)
+
+
+def test_a_closing_brace_with_trailing_space_still_ends_its_entry():
+  spaced = _entry("aa", "01").replace("\n}\n", "\n} \n") + _entry("aa", "02")
+  assert autotune.devices(spaced) == {"aa": 2}
 
 
 def test_the_merge_command_writes_the_merged_file_or_one_line(tmp_path):
@@ -162,11 +180,20 @@ def test_the_merge_command_writes_the_merged_file_or_one_line(tmp_path):
   a.write_text(_entry("aa", "01"))
   b.write_text(_entry("bb", "01"))
   cmd = [sys.executable, "-m", "mjx_capture.autotune"]
-  r = subprocess.run([*cmd, str(a), str(b)], capture_output=True, text=True, timeout=60, cwd=ROOT)
+  run = lambda *args: subprocess.run([*cmd, *args], capture_output=True, text=True, timeout=60, cwd=ROOT)
+  r = run(str(a), str(b))
   assert r.returncode == 0 and r.stdout == _entry("aa", "01") + _entry("bb", "01"), r.stderr
+  # --out may name an input: it is read before the merged file replaces it.
+  r = run(str(a), str(b), f"--out={a}")
+  assert r.returncode == 0 and r.stdout == "" and a.read_text() == _entry("aa", "01") + _entry("bb", "01"), r.stderr
+  assert sorted(os.listdir(tmp_path)) == ["a.textproto", "b.textproto"]  # no temporary file left
   binary = tmp_path / "results.pb"  # the binary form XLA also writes (a .pb name): not this text
   binary.write_bytes(b"\n\x8f\xd0\xff" * 8)
-  for args, problem in (([str(a), str(tmp_path / "none")], "No such file"), ([str(a), os.path.join(ROOT, "README.md")],
-                        "unexpected line"), ([str(binary)], "decode"), ([], "usage"), (["--help"], "usage")):
-    r = subprocess.run([*cmd, *args], capture_output=True, text=True, timeout=60, cwd=ROOT)
-    assert r.returncode != 0 and problem in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+  readme = os.path.join(ROOT, "README.md")
+  for args, problem in (([str(a), str(tmp_path / "none")], "none: [Errno 2] No such file"),
+                        ([str(a), readme], "README.md: not an autotuning results file"),
+                        ([str(binary)], "results.pb: 'utf-8' codec can't decode"), ([], "usage"), (["--help"], "usage"),
+                        ([str(a), f"--out={tmp_path / 'no' / 'such' / 'x'}"], "cannot write")):
+    r = run(*args)
+    assert r.returncode == 2 and problem in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
+  assert a.read_text() == _entry("aa", "01") + _entry("bb", "01")  # a refused merge leaves its files alone
