@@ -146,16 +146,23 @@ def devices(text: str) -> dict[str, int]:
   return counts
 
 
-USAGE = "usage: python -m mjx_capture.autotune FILE... [--out=PATH] (merges XLA autotuning results files)"
+USAGE = ("usage: python -m mjx_capture.autotune FILE... [--out=PATH] (merges XLA autotuning results files; "
+         "a FILE named -x is ./-x)")
+
+
+def _fail(message: str) -> int:
+  print(f"mjx_capture.autotune: {message}", file=sys.stderr)
+  return 2
 
 
 def main(argv: list[str]) -> int:
   """`python -m mjx_capture.autotune FILE... [--out=PATH]`: the files merged, to PATH (written
   whole, then renamed over it, so PATH may be one of the FILEs) or to stdout. Exit 2 with one
-  line on stderr for bad input."""
-  out = next((a[len("--out="):] for a in argv if a.startswith("--out=")), None)
+  line on stderr for bad input: a file that is missing, not text, not XLA's results or holds no
+  entry (what `SHIPPED DUMP > SHIPPED` would read, the shell having emptied SHIPPED)."""
+  outs = [a[len("--out="):] for a in argv if a.startswith("--out=")]
   paths = [a for a in argv if not a.startswith("--out=")]
-  if not paths or any(a.startswith("-") for a in paths) or out == "":
+  if not paths or any(a.startswith("-") for a in paths) or len(outs) > 1 or "" in outs:
     print(USAGE, file=sys.stderr)
     return 2
   texts = []
@@ -163,22 +170,33 @@ def main(argv: list[str]) -> int:
     try:
       with open(path, encoding="utf-8") as f:
         texts.append(f.read())
+      if not _entries(texts[-1]):
+        return _fail(f"{path}: no autotuning entries in it")
       merge(texts[-1])  # each file checked on its own, so that an error names it
     except (OSError, UnicodeDecodeError, ValueError) as err:
-      print(f"mjx_capture.autotune: {path}: {err}", file=sys.stderr)
-      return 2
+      return _fail(f"{path}: {err}")
   merged = merge(*texts)
-  if out is None:
-    sys.stdout.write(merged)
+  if not outs:
+    try:
+      sys.stdout.write(merged)
+      sys.stdout.flush()
+    except BrokenPipeError:
+      raise  # a reader that stopped early: cli.reader_may_stop_early's case
+    except OSError as err:
+      return _fail(f"cannot write the merged file to stdout: {err}")
     return 0
+  out = outs[0]
+  tmp = f"{out}.tmp{os.getpid()}"
   try:
-    tmp = f"{out}.tmp{os.getpid()}"
     with open(tmp, "w", encoding="utf-8") as f:
       f.write(merged)
     os.replace(tmp, out)
   except OSError as err:
-    print(f"mjx_capture.autotune: cannot write {out}: {err}", file=sys.stderr)
-    return 2
+    try:
+      os.remove(tmp)
+    except OSError:
+      pass  # never created
+    return _fail(f"cannot write {out}: {err}")
   return 0
 
 

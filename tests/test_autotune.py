@@ -1,4 +1,4 @@
-"""The shipped GEMM autotuning results (mjx_capture/autotune.py): which file a start loads, when
+"""The shipped XLA autotuning results (mjx_capture/autotune.py): which file a start loads, when
 it loads none, that what ships is XLA's results format for the pinned jaxlib, and how another
 card's results are merged in. (Whether loading them shortens a cold start on the card is a
 benchmark: bench/gpu_session39.sh and gpu_session40.sh, bench/RESULTS.md.)"""
@@ -134,9 +134,10 @@ def test_merging_keeps_every_entry_once_and_the_first_files_choice():
   assert autotune.merge(merged, shipped, dump) == merged  # merging again adds nothing
   # A refresh puts the new dump first: its choice wins.
   assert autotune.merge(dump, shipped) == dump + _entry("aa", "01")
-  # The whole key decides: another code generator's entry for the same card and fusion is its own.
-  other = _entry("aa", "01").replace("fe9062d0fff82a66", "0123456789abcdef")
-  assert autotune.merge(shipped, other) == shipped + other
+  # The whole key decides: a key field beyond card, fusion and code generator (a later release's)
+  # makes an entry of its own.
+  other = _entry("aa", "01").replace('hlo_fingerprint: "01"\n', 'hlo_fingerprint: "01"\n      version: 2\n')
+  assert other != _entry("aa", "01") and autotune.merge(shipped, other) == shipped + other
 
 
 def _shipped_files():
@@ -189,11 +190,33 @@ def test_the_merge_command_writes_the_merged_file_or_one_line(tmp_path):
   assert sorted(os.listdir(tmp_path)) == ["a.textproto", "b.textproto"]  # no temporary file left
   binary = tmp_path / "results.pb"  # the binary form XLA also writes (a .pb name): not this text
   binary.write_bytes(b"\n\x8f\xd0\xff" * 8)
+  empty = tmp_path / "empty.textproto"  # what `SHIPPED DUMP > SHIPPED` reads: the shell emptied it
+  empty.write_text("")
+  folder = tmp_path / "folder"
+  folder.mkdir()
   readme = os.path.join(ROOT, "README.md")
   for args, problem in (([str(a), str(tmp_path / "none")], "none: [Errno 2] No such file"),
-                        ([str(a), readme], "README.md: not an autotuning results file"),
-                        ([str(binary)], "results.pb: 'utf-8' codec can't decode"), ([], "usage"), (["--help"], "usage"),
-                        ([str(a), f"--out={tmp_path / 'no' / 'such' / 'x'}"], "cannot write")):
+                        ([str(a), readme, f"--out={a}"], "README.md: not an autotuning results file"),
+                        ([str(binary)], "results.pb: 'utf-8' codec can't decode"),
+                        ([str(b), str(empty), f"--out={a}"], "empty.textproto: no autotuning entries"),
+                        ([], "usage"), (["--help"], "usage"), ([str(a), "--out="], "usage"),
+                        ([str(a), f"--out={b}", f"--out={a}"], "usage"),
+                        ([str(a), f"--out={tmp_path / 'no' / 'such' / 'x'}"], "cannot write"),
+                        ([str(a), f"--out={folder}"], "cannot write")):
     r = run(*args)
     assert r.returncode == 2 and problem in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
-  assert a.read_text() == _entry("aa", "01") + _entry("bb", "01")  # a refused merge leaves its files alone
+  # A refused merge leaves its files alone and no temporary file behind (also where the rename failed).
+  assert a.read_text() == _entry("aa", "01") + _entry("bb", "01") and b.read_text() == _entry("bb", "01")
+  assert sorted(os.listdir(tmp_path)) == ["a.textproto", "b.textproto", "empty.textproto", "folder", "results.pb"]
+  assert os.listdir(folder) == []
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+def test_the_merge_command_reports_a_full_stdout_in_one_line(tmp_path):
+  a = tmp_path / "a.textproto"
+  a.write_text(_entry("aa", "01") + _entry("aa", "02"))
+  with open("/dev/full", "w") as full:
+    r = subprocess.run([sys.executable, "-m", "mjx_capture.autotune", str(a)], stdout=full, stderr=subprocess.PIPE,
+                       text=True, timeout=60, cwd=ROOT)
+  assert r.returncode == 2 and "cannot write the merged file to stdout" in r.stderr, r.stderr
+  assert len(r.stderr.strip().splitlines()) == 1, r.stderr
