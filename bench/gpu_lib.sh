@@ -28,3 +28,16 @@ warm_up() {
   nvidia-smi --query-gpu=name,memory.total --format=csv | tee -a "$LOG"
   run 30 python3 -c "import jax, jax.numpy as jnp, mujoco; from mujoco import mjx; print(jax.devices(), float(jnp.ones(8).sum()))"
 }
+# ship_aside DEST: the committed autotuning results file for this jaxlib (its path in $SHIP) goes
+# to DEST, where a start does not find it, and comes back when the script ends, also early: a
+# checkout that runs a script keeps its file. cold_start TAG EXTRA_XLA_FLAGS: one cold start of
+# `train.py --preset=gpu` (bench/compile_time.py, an empty cache and program store), a row of $CSV.
+ship_aside() {
+  SHIP=mjx_capture/autotune_results/jaxlib-$(python3 -c "from importlib import metadata; print(metadata.version('jaxlib'))").textproto
+  SHIP_ASIDE=$1
+  [[ -f $SHIP ]] && mv "$SHIP" "$SHIP_ASIDE"
+  trap '[[ -f $SHIP_ASIDE ]] && mv "$SHIP_ASIDE" "$SHIP"' EXIT
+}
+cold_start() {
+  run 75 env XLA_FLAGS="$BASE_XLA $2" python3 bench/compile_time.py --preset gpu --caches cold --tag "$1" --out "$CSV"
+}

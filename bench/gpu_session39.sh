@@ -14,24 +14,16 @@ cd "$(dirname "$0")/.."
 source bench/gpu_lib.sh
 warm_up
 python3 -c "from mjx_capture import autotune; print('CUDA plugin installed:', autotune.cuda_plugin_installed())" 2>&1 | filt | tee -a "$LOG"
-V=$(python3 -c "from importlib import metadata; print(metadata.version('jaxlib'))")
-SHIP=mjx_capture/autotune_results/jaxlib-$V.textproto
 AT=$OUT/autotune.textproto
-# The committed file goes aside while the starts run (the plain ones must not find it) and comes
-# back at the end, also where the script stops early: a checkout that runs this keeps it.
-[[ -f $SHIP ]] && mv "$SHIP" "$OUT/shipped_before.textproto"
-trap '[[ -f $OUT/shipped_before.textproto ]] && mv "$OUT/shipped_before.textproto" "$SHIP"' EXIT
-start() {  # start TAG EXTRA_XLA_FLAGS
-  run 75 env XLA_FLAGS="$BASE_XLA $2" python3 bench/compile_time.py --preset gpu --caches cold --tag "$1" --out "$CSV"
-}
-start autotune_dump "--xla_gpu_dump_autotune_results_to=$AT"
+ship_aside "$OUT/shipped_before.textproto"  # the plain starts must not find the committed file
+cold_start autotune_dump "--xla_gpu_dump_autotune_results_to=$AT"
 ls -l "$AT" 2>&1 | tee -a "$LOG"
 [[ -s $AT ]] || { echo "no autotuning results written" | tee -a "$LOG"; exit 4; }
 echo "autotune results: $(grep -c "^entries {" "$AT") entries" | tee -a "$LOG"
 mkdir -p "$(dirname "$SHIP")"
 for mode in shipped plain shipped plain; do
   if [[ $mode == shipped ]]; then cp "$AT" "$SHIP"; else rm -f "$SHIP"; fi
-  start "autotune_$mode" ""
+  cold_start "autotune_$mode" ""
 done
 rm -f "$SHIP"  # the trap puts the committed file back
 echo "done at $(( $(date +%s) - T0 )) s" | tee -a "$LOG"

@@ -19,19 +19,11 @@ set -uo pipefail
 cd "$(dirname "$0")/.."
 source bench/gpu_lib.sh
 warm_up
-V=$(python3 -c "from importlib import metadata; print(metadata.version('jaxlib'))")
-SHIP=mjx_capture/autotune_results/jaxlib-$V.textproto
 AT=$OUT/autotune.textproto
-[[ -f $SHIP ]] || { echo "no committed file $SHIP" | tee -a "$LOG"; exit 4; }
-# The committed file goes aside (the dump and plain starts must not find it) and comes back at the
-# end, also where the script stops early: a checkout that runs this keeps it.
 BEFORE=$OUT/shipped_before.textproto
-mv "$SHIP" "$BEFORE"
-trap '[[ -f $BEFORE ]] && mv "$BEFORE" "$SHIP"' EXIT
-start() {  # start TAG EXTRA_XLA_FLAGS
-  run 75 env XLA_FLAGS="$BASE_XLA $2" python3 bench/compile_time.py --preset gpu --caches cold --tag "$1" --out "$CSV"
-}
-start autotune_dump "--xla_gpu_dump_autotune_results_to=$AT"
+ship_aside "$BEFORE"  # the dump and plain starts must not find the committed file
+[[ -f $BEFORE ]] || { echo "no committed file $SHIP" | tee -a "$LOG"; exit 4; }
+cold_start autotune_dump "--xla_gpu_dump_autotune_results_to=$AT"
 [[ -s $AT ]] || { echo "no autotuning results written" | tee -a "$LOG"; exit 4; }
 python3 -m mjx_capture.autotune "$BEFORE" "$AT" --out="$OUT/merged.textproto" || exit 4
 python3 -c "
@@ -44,7 +36,7 @@ for mode in shipped merged plain merged plain; do
     merged) cp "$OUT/merged.textproto" "$SHIP" ;;
     plain) rm -f "$SHIP" ;;
   esac
-  start "autotune_$mode" ""
+  cold_start "autotune_$mode" ""
 done
 rm -f "$SHIP"  # the trap puts the committed file back
 echo "done at $(( $(date +%s) - T0 )) s" | tee -a "$LOG"

@@ -37,6 +37,7 @@ the file shipped miss once, and two checkouts (two paths) no longer share entrie
 
 from __future__ import annotations
 
+import collections
 import os
 import sys
 from typing import Optional
@@ -122,60 +123,59 @@ def _key(block: str) -> tuple[str, str]:
   return fields["device"].strip('"'), " ".join(key)
 
 
+def _parsed(text: str) -> list[tuple[tuple[str, str], str]]:
+  """(key, block) of each entry of a results file, in order: one parse, for merging and counting."""
+  return [(_key(block), block) for block in _entries(text)]
+
+
+def _joined(files: list[list[tuple[tuple[str, str], str]]]) -> str:
+  """The entries of parsed files, each key once, the first file's where two share it."""
+  kept: dict[tuple[str, str], str] = {}
+  for entries in files:
+    for key, block in entries:
+      kept.setdefault(key, block)
+  return "".join(block + "\n" for block in kept.values())
+
+
 def merge(*texts: str) -> str:
   """One results file from several: every entry once, in the order met, the first text's where
   two share a key. To add a card: `python -m mjx_capture.autotune SHIPPED DUMP --out=SHIPPED`.
   To refresh a card already in the file, put its new dump first (DUMP SHIPPED): its new choices
   win, and the entries of fusions it no longer compiles stay (never looked up; the file grows)."""
-  seen, kept = set(), []
-  for text in texts:
-    for block in _entries(text):
-      key = _key(block)
-      if key not in seen:
-        seen.add(key)
-        kept.append(block)
-  return "".join(block + "\n" for block in kept)
+  return _joined([_parsed(text) for text in texts])
 
 
 def devices(text: str) -> dict[str, int]:
   """Entries per card hash in a results file."""
-  counts: dict[str, int] = {}
-  for block in _entries(text):
-    device = _key(block)[0]
-    counts[device] = counts.get(device, 0) + 1
-  return counts
+  return dict(collections.Counter(device for (device, _), _ in _parsed(text)))
 
 
 USAGE = ("usage: python -m mjx_capture.autotune FILE... [--out=PATH] (merges XLA autotuning results files; "
          "a FILE named -x is ./-x)")
-
-
-def _fail(message: str) -> int:
-  print(f"mjx_capture.autotune: {message}", file=sys.stderr)
-  return 2
+PROG = "mjx_capture.autotune"
 
 
 def main(argv: list[str]) -> int:
   """`python -m mjx_capture.autotune FILE... [--out=PATH]`: the files merged, to PATH (written
   whole, then renamed over it, so PATH may be one of the FILEs) or to stdout. Exit 2 with one
-  line on stderr for bad input: a file that is missing, not text, not XLA's results or holds no
-  entry (what `SHIPPED DUMP > SHIPPED` would read, the shell having emptied SHIPPED)."""
+  line on stderr (cli.fail) for bad input: a file that is missing, not text, not XLA's results or
+  holds no entry (what `SHIPPED DUMP > SHIPPED` would read, the shell having emptied SHIPPED)."""
+  from mjx_capture import cli  # imports no jax
+
   outs = [a[len("--out="):] for a in argv if a.startswith("--out=")]
   paths = [a for a in argv if not a.startswith("--out=")]
   if not paths or any(a.startswith("-") for a in paths) or len(outs) > 1 or "" in outs:
-    print(USAGE, file=sys.stderr)
-    return 2
-  texts = []
+    cli.fail(USAGE, PROG)
+  files = []
   for path in paths:
     try:
       with open(path, encoding="utf-8") as f:
-        texts.append(f.read())
-      if not _entries(texts[-1]):
-        return _fail(f"{path}: no autotuning entries in it")
-      merge(texts[-1])  # each file checked on its own, so that an error names it
+        files.append(_parsed(f.read()))
     except (OSError, UnicodeDecodeError, ValueError) as err:
-      return _fail(f"{path}: {err}")
-  merged = merge(*texts)
+      cli.fail(f"{path}: {err}", PROG)
+    if not files[-1]:
+      cli.fail(f"{path}: no autotuning entries in it", PROG)
+  merged = _joined(files)
   if not outs:
     try:
       sys.stdout.write(merged)
@@ -183,7 +183,7 @@ def main(argv: list[str]) -> int:
     except BrokenPipeError:
       raise  # a reader that stopped early: cli.reader_may_stop_early's case
     except OSError as err:
-      return _fail(f"cannot write the merged file to stdout: {err}")
+      cli.fail(f"cannot write the merged file to stdout: {err}", PROG)
     return 0
   out = outs[0]
   tmp = f"{out}.tmp{os.getpid()}"
@@ -196,7 +196,7 @@ def main(argv: list[str]) -> int:
       os.remove(tmp)
     except OSError:
       pass  # never created
-    return _fail(f"cannot write {out}: {err}")
+    cli.fail(f"cannot write {out}: {err}", PROG)
   return 0
 
 

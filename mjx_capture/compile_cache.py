@@ -53,7 +53,7 @@ def enable(directory: Optional[str]) -> Optional[str]:
     return None
   from mjx_capture import autotune
 
-  autotune.enable()  # the shipped GEMM autotuning results: a cold cache's start skips the timing too
+  autotune.enable()  # the shipped XLA autotuning results: a cold cache's start skips the timing too
   jax.config.update("jax_enable_compilation_cache", True)
   jax.config.update("jax_compilation_cache_dir", directory)
   jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_TIME_S)
