@@ -18,7 +18,7 @@ from mjx_capture import agents
 from mjx_capture.agents.config import AgentConfig
 from mjx_capture.agents.sac.config import SACConfig
 from mjx_capture.task import reward_terms
-from mjx_capture.validation import ConfigError, check, check_nonneg, check_range
+from mjx_capture.validation import ConfigError, check, check_choices, check_nonneg, check_range
 
 __all__ = ["ConfigError", "EnvConfig", "PRESETS", "RandomizationConfig", "RewardConfig", "RunConfig",
            "SACConfig", "AgentConfig", "SCHEDULING_FIELDS", "TrainConfig", "UNTRACED_TRAIN_FIELDS", "preset"]
@@ -91,6 +91,7 @@ class RandomizationConfig:
   own draw (target_mass_range: an unknown density); the inertia follows the drawn box."""
 
   def __post_init__(self):
+    check_choices(self)
     check(len(self.target_pos_center) == 3, "target_pos_center must have 3 values")
     check(len(self.target_pos_half_range) == 3, "target_pos_half_range must have 3 values")
     check(len(self.gripper_start_pos) == 3, "gripper_start_pos must have 3 values")
@@ -168,6 +169,7 @@ class RewardConfig:
   surrounding, contact; task/reward_terms.py). 1.0 each is the paper's plain sum."""
 
   def __post_init__(self):
+    check_choices(self)
     check(isinstance(self.key_point_lattice, int) and self.key_point_lattice >= 1,
            f"key_point_lattice must be an integer >= 1 (the key point count is its cube), "
            f"got {self.key_point_lattice!r}")
@@ -188,8 +190,6 @@ class RewardConfig:
     check(lo <= self.success_threshold <= hi,
           f"success_threshold must be in [{lo:g}, {hi:g}] (the total reward's range), got {self.success_threshold}")
     check(self.success_steps >= 1, f"success_steps must be >= 1, got {self.success_steps}")
-    check(self.distance_from in DISTANCE_FROM,
-          f"distance_from must be one of {', '.join(DISTANCE_FROM)}, got {self.distance_from!r}")
     check_nonneg("palm_distance_offset", self.palm_distance_offset)
 
 
@@ -243,14 +243,13 @@ class EnvConfig:
   """MJCF scene; empty = the packaged models/capture_scene.xml."""
 
   def __post_init__(self):
+    check_choices(self)
     check(isinstance(self.tactile, bool), f"tactile must be a bool, got {self.tactile!r}")
     check(0 <= self.touch_trace_decay < 1, f"touch_trace_decay must be in [0, 1), got {self.touch_trace_decay}")
     check(self.tactile or self.touch_trace_decay == 0,
           "touch_trace_decay needs tactile=true: a non-tactile agent observes no touch")
     check(self.tactile or not self.touch_per_link,
           "touch_per_link needs tactile=true: a non-tactile agent observes no touch")
-    check(self.obs_mode in OBS_MODES,
-           f"unknown obs_mode {self.obs_mode!r}; choose one of {', '.join(OBS_MODES)}")
     check(self.timestep > 0 and math.isfinite(self.timestep),
            f"timestep must be > 0, got {self.timestep}")
     check(isinstance(self.substeps, int) and self.substeps >= 1,
@@ -384,13 +383,12 @@ class TrainConfig:
     return self.blind_touch_seeds > 0 and seed >= self.seeds - self.blind_touch_seeds
 
   def __post_init__(self):
+    check_choices(self)
     check(self.num_envs >= 1, f"num_envs must be >= 1, got {self.num_envs}")
     check(self.total_steps >= 1, f"total_steps must be >= 1, got {self.total_steps}")
     check(self.iters_per_chunk >= 1, "iters_per_chunk must be >= 1")
     check(self.eval_every >= 0, "eval_every must be >= 0")
     check(self.eval_episodes >= 1, "eval_episodes must be >= 1")
-    check(self.select_on in SELECTION_METRICS,
-          f"select_on must be one of {', '.join(SELECTION_METRICS)}, got {self.select_on!r}")
     check(self.checkpoint_every >= 0, "checkpoint_every must be >= 0")
     check(self.keep_checkpoints >= 1, "keep_checkpoints must be >= 1")
     check(self.time_limit_s >= 0, "time_limit_s must be >= 0")
@@ -422,6 +420,7 @@ class RunConfig:
   """The run."""
 
   def __post_init__(self):
+    check_choices(self)
     check(isinstance(self.agent, AgentConfig),
           f"agent must be an agent's config (AgentConfig), got {type(self.agent).__name__}")
     g, n, d = self.agent.replay_groups, self.train.num_envs, self.train.devices

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -28,3 +29,19 @@ def check_nonneg(name: str, value: Any) -> None:
   values = value if isinstance(value, tuple) else (value,)
   for v in values:
     check(math.isfinite(v) and v >= 0, f"{name} must be finite and >= 0, got {value!r}")
+
+
+def check_choices(config: Any) -> None:
+  """Every field of a config dataclass whose metadata lists "choices" holds one of them.
+
+  The metadata is the one list of a field's values: cli.py makes its flag an enum from it, and
+  this check reads it for a config built in code. It covers a subclass's fields too, so a base
+  class's __post_init__ that calls it checks its subclasses' choice fields as well.
+  """
+  for f in dataclasses.fields(config):
+    choices = f.metadata.get("choices")
+    if choices is None:
+      continue
+    value = getattr(config, f.name)
+    check(value in choices,
+          f"{f.name} must be one of {', '.join(c if c else repr(c) for c in choices)}, got {value!r}")

@@ -27,7 +27,7 @@ def test_defaults_are_valid_and_roundtrip_json():
 
 
 @pytest.mark.parametrize("make, words", [
-    (lambda: EnvConfig(obs_mode="quaternion"), "unknown obs_mode 'quaternion'"),
+    (lambda: EnvConfig(obs_mode="quaternion"), "obs_mode must be one of paper, rot6d, got 'quaternion'"),
     (lambda: RewardConfig(key_point_lattice=0), "key_point_lattice"),
     (lambda: RandomizationConfig(target_lin_vel_max=-0.1), "target_lin_vel_max"),
     (lambda: RandomizationConfig(target_pos_half_range=(0.3, -0.2, 0.2)), "target_pos_half_range"),
@@ -168,3 +168,29 @@ def test_scheduling_fields_name_train_fields_that_resume_and_pool_may_change():
   assert RESUMABLE_CHANGES - SCHEDULING_FIELDS == {"total_steps", "eval_every", "eval_episodes", "heldout_episodes"}
   assert set(POOL_MAY_DIFFER) - SCHEDULING_FIELDS == {"seeds", "blind_touch_seeds", "checkpoint_buffer"}
   assert len(POOL_MAY_DIFFER) == len(set(POOL_MAY_DIFFER))
+
+
+def _choice_fields():
+  from mjx_capture.agents.sac.config import SACConfig
+
+  for cls in (RandomizationConfig, RewardConfig, EnvConfig, TrainConfig, SACConfig):
+    for f in dataclasses.fields(cls):
+      if "choices" in f.metadata:
+        yield cls, f
+
+
+@pytest.mark.parametrize("cls, field", [pytest.param(c, f, id=f"{c.__name__}.{f.name}") for c, f in _choice_fields()])
+def test_every_choice_field_refuses_a_value_outside_its_choices(cls, field):
+  """The metadata that makes a flag an enum (cli.py) is also what a config built in code is
+  checked against (validation.check_choices): every listed value passes, any other fails, named."""
+  for value in field.metadata["choices"]:
+    assert getattr(cls(**{field.name: value}), field.name) == value
+  shown = ", ".join(c if c else "''" for c in field.metadata["choices"])
+  with pytest.raises(ConfigError, match=re.escape(f"{field.name} must be one of {shown}, got 'bogus'")):
+    cls(**{field.name: "bogus"})
+
+
+def test_choice_fields_are_all_found():
+  # The six enum-like fields of the configs; a new one joins the test above by itself.
+  names = sorted(f.name for _, f in _choice_fields())
+  assert names == ["distance_from", "network_precision", "obs_mode", "select_on", "update_order", "warmup"]

@@ -11,7 +11,7 @@ import dataclasses
 import math
 from typing import ClassVar
 
-from mjx_capture.validation import check
+from mjx_capture.validation import check, check_choices
 
 WARMUPS = ("random", "scripted")
 
@@ -68,12 +68,12 @@ class AgentConfig:
   multiple of D); train.py sets it to D unless told otherwise."""
 
   def __post_init__(self):
+    check_choices(self)
     check(self.batch_size >= 1, f"batch_size must be >= 1, got {self.batch_size}")
     check(self.buffer_size >= self.batch_size,
           f"buffer_size ({self.buffer_size}) must be >= batch_size ({self.batch_size})")
     check(self.utd > 0, f"utd must be > 0, got {self.utd}")
     check(self.learning_starts >= 0, "learning_starts must be >= 0")
-    check(self.warmup in WARMUPS, f"warmup must be one of {', '.join(WARMUPS)}, got {self.warmup!r}")
     check(math.isfinite(self.warmup_noise) and self.warmup_noise >= 0,
           f"warmup_noise must be a finite number >= 0, got {self.warmup_noise}")
     check(self.warmup != "scripted" or self.learning_starts > 0,

@@ -88,7 +88,7 @@ class SACConfig(AgentConfig):
   actor); exploration always uses the current actor. 0 = off (the paper: the actor itself)."""
 
   def __post_init__(self):
-    super().__post_init__()
+    super().__post_init__()  # with the choice fields, this class's too (validation.check_choices)
     for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha"):
       check(getattr(self, name) > 0, f"{name} must be > 0, got {getattr(self, name)}")
     check(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
@@ -101,7 +101,3 @@ class SACConfig(AgentConfig):
     check(self.critic_v_min < self.critic_v_max,
           f"critic_v_min ({self.critic_v_min}) must be below critic_v_max ({self.critic_v_max})")
     check(all(h >= 1 for h in self.actor_hidden + self.critic_hidden), "hidden sizes must be >= 1")
-    check(self.network_precision in NETWORK_PRECISIONS,
-          f"network_precision must be one of {NETWORK_PRECISIONS}, got {self.network_precision!r}")
-    check(self.update_order in UPDATE_ORDERS,
-          f"update_order must be one of {', '.join(UPDATE_ORDERS)}, got {self.update_order!r}")
