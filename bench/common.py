@@ -154,12 +154,13 @@ def parse_overrides(items) -> dict:
   return out
 
 
-
 # Instructions of an optimised HLO computation that launch no work of their own (control flow
 # is counted through the computations it runs).
 _NO_WORK_OPS = frozenset({"parameter", "get-tuple-element", "tuple", "constant", "bitcast", "after-all",
                           "partition-id", "replica-id", "opt-barrier", "while", "call", "conditional"})
-_RUNS = re.compile(r"(?:body|true_computation|false_computation)=%?([\w.\-]+)")
+_BODY = re.compile(r"body=%?([\w.\-]+)")
+_BRANCH = re.compile(r"(?:true_computation|false_computation)=%?([\w.\-]+)")
+_CALLED = re.compile(r"to_apply=%?([\w.\-]+)")
 _OPCODE = re.compile(r"\s([a-z][\w\-]*)\(")  # after a result's type, which may be a tuple
 _BRANCHES = re.compile(r"branch_computations=\{([^}]*)\}")
 
@@ -185,13 +186,15 @@ def loop_body_ops(hlo_text: str) -> int:
       opcode = found.group(1)
       ops[current].append(opcode)
       if opcode == "call":
-        runs[current] += re.findall(r"to_apply=%?([\w.\-]+)", line)
-      elif opcode in ("while", "conditional"):
-        runs[current] += _RUNS.findall(line)
+        runs[current] += _CALLED.findall(line)
+      elif opcode == "while":
+        body = _BODY.findall(line)
+        runs[current] += body
+        bodies += body
+      elif opcode == "conditional":
+        runs[current] += _BRANCH.findall(line)
         for group in _BRANCHES.findall(line):
           runs[current] += [c.strip().lstrip("%") for c in group.split(",")]
-        if opcode == "while":
-          bodies += re.findall(r"body=%?([\w.\-]+)", line)
   if not bodies:
     raise ValueError("the program has no while loop")
 

@@ -104,8 +104,8 @@ def make_loop(agent, batch: int):
 
 
 def profile(run, state, buffer, key, name: str, batch: int, ups: float) -> list[tuple]:
-  """One more call under jax.profiler, after the timed ones: its kernels per update printed, and
-  bench/profile_summary.py rows' rows."""
+  """Traces one more call under jax.profiler, after the timed ones; prints its kernels per update
+  and returns the results.csv rows bench/profile_summary.rows makes of the trace."""
   from bench import profile_summary
 
   trace_dir = os.path.join(FLAGS.profile_dir, f"{name}_b{batch}")
