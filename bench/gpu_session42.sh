@@ -9,8 +9,9 @@
 #      device_us_per_update_b1024 and device_busy_share_b1024), with CUDA graphs kept while
 #      profiling (--xla_enable_command_buffers_during_profiling, else the traced call is not the
 #      timed one); the traces' trace.json.gz files (not the larger xplane.pb) come back as traces.tar.gz;
-#   3. sb3 without LayerNorm critics, beside 2's sb3 (LayerNorm's cost in the learner).
-#   carry: [".whl"];  command: BUDGET=300 bash bench/gpu_session42.sh
+#   3. sb3 without LayerNorm critics, beside 2's sb3 (LayerNorm's cost in the learner);
+#   4. the trainer's pair again (session 41 ran it once: brax +2%), brax first this time.
+#   carry: [".whl"];  command: BUDGET=420 bash bench/gpu_session42.sh
 # Comes back: $OUT/log.txt, $OUT/results.csv, $OUT/traces.tar.gz.
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -29,4 +30,8 @@ run 25 "${UR[@]}" --layer_norm --updates 16 --repeats 50 "$BRAX" --tag tf32_brax
 run 30 "${PROF_ENV[@]}" "${UR[@]}" --layer_norm --updates 256 --repeats 5 --profile_dir "$PROF" --tag tf32_sb3_prof
 run 30 "${PROF_ENV[@]}" "${UR[@]}" --layer_norm --updates 256 --repeats 5 --profile_dir "$PROF" "$BRAX" --tag tf32_brax_prof
 run 25 "${PROF_ENV[@]}" "${UR[@]}" --updates 256 --repeats 5 --profile_dir "$PROF" --tag tf32_sb3_noln
+TT=(python3 bench/train_throughput.py --out "$CSV" --preset gpu_horizon --num_envs 256 --iters 50 --chunks 3
+    --bare_env=false)
+run 60 "${TT[@]}" "$BRAX" --tag brax_p2
+run 60 "${TT[@]}" --tag sb3_p2
 echo "done at $(( $(date +%s) - T0 )) s" | tee -a "$LOG"
