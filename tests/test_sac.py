@@ -266,3 +266,81 @@ def test_update_order_is_checked():
     SACConfig(update_order="jax")
   with pytest.raises(ConfigError, match="network_precision must be one of"):
     SACConfig(network_precision="fp8")
+
+
+def _numpy_layer_norm_grads(x, scale, bias, dy, eps=1e-6):
+  """LayerNorm's output and its scale, bias and input gradients, by hand in float64."""
+  x, scale, dy = (np.asarray(a, np.float64) for a in (x, scale, dy))
+  mean = x.mean(-1, keepdims=True)
+  var = (x * x).mean(-1, keepdims=True) - mean ** 2
+  xhat = (x - mean) / np.sqrt(var + eps)
+  dxhat = dy * scale
+  dx = (dxhat - dxhat.mean(-1, keepdims=True) - xhat * (dxhat * xhat).mean(-1, keepdims=True)) / np.sqrt(var + eps)
+  return xhat * scale + np.asarray(bias, np.float64), (dy * xhat).sum(0), dy.sum(0), dx
+
+
+@pytest.mark.parametrize("rows", [1, 20, 32, 96, 1024])
+def test_layer_norm_matches_flax_forward_and_numpy_gradients(rows):
+  """networks.LayerNorm is flax's LayerNorm in the forward pass (same parameters, same values
+  bit for bit op by op) and in its gradients to float rounding, checked against a float64
+  derivation; its scale and bias gradients are summed in two stages (sum_rows) at 64 rows and more."""
+  import flax.linen as nn
+
+  from mjx_capture.agents.sac import networks
+
+  x = 2.0 * jax.random.normal(jax.random.PRNGKey(0), (rows, 48)) + 0.5
+  ref = nn.LayerNorm().init(jax.random.PRNGKey(1), x)
+  params = networks.LayerNorm().init(jax.random.PRNGKey(1), x)
+  assert jax.tree.map(lambda a, b: (a.shape, bool((a == b).all())), ref, params) == \
+      jax.tree.map(lambda a: (a.shape, True), ref)
+  params = jax.tree.map(lambda a: a + 0.3 * jax.random.normal(jax.random.PRNGKey(2), a.shape), params)
+  with jax.disable_jit():
+    np.testing.assert_array_equal(networks.LayerNorm().apply(params, x), nn.LayerNorm().apply(params, x))
+  dy = jax.random.normal(jax.random.PRNGKey(3), x.shape)
+  y, vjp = jax.vjp(lambda p, x: networks.LayerNorm().apply(p, x), params, x)
+  (grads, dx) = jax.jit(vjp)(dy)
+  want_y, want_scale, want_bias, want_dx = _numpy_layer_norm_grads(
+      x, params["params"]["scale"], params["params"]["bias"], dy)
+  np.testing.assert_allclose(y, want_y, rtol=1e-5, atol=1e-5)
+  np.testing.assert_allclose(grads["params"]["scale"], want_scale, rtol=1e-4, atol=1e-4)
+  np.testing.assert_allclose(grads["params"]["bias"], want_bias, rtol=1e-4, atol=1e-4)
+  np.testing.assert_allclose(dx, want_dx, rtol=1e-4, atol=1e-4)
+
+
+def test_sum_rows_is_the_column_sum_in_two_stages():
+  from mjx_capture.agents.sac import networks
+
+  for n in (1, 31, 32, 64, 100, 4096):
+    g = np.random.default_rng(n).normal(size=(n, 3, 5)).astype(np.float32)
+    got = jax.jit(networks.sum_rows)(g)
+    np.testing.assert_allclose(got, g.astype(np.float64).sum(0), rtol=1e-5, atol=1e-4)
+  hlo = jax.jit(networks.sum_rows).lower(jnp.ones((1024, 8))).as_text()
+  assert hlo.count("reduce") >= 2 and "optimization_barrier" in hlo  # two sums, kept apart
+
+
+def test_layer_norm_critics_keep_their_parameters_and_values():
+  """The twin critics with networks.LayerNorm have the parameter tree, initial values and Q
+  values of the same critics built on flax's LayerNorm (checkpoints load across the change)."""
+  import flax.linen as nn
+
+  from mjx_capture.agents.sac import networks
+
+  class FlaxMLP(nn.Module):
+    hidden: tuple
+    out: int
+    layer_norm: bool = True
+
+    @nn.compact
+    def __call__(self, x):
+      for h in self.hidden:
+        x = nn.relu(nn.LayerNorm()(nn.Dense(h)(x)))
+      return nn.Dense(self.out)(x)
+
+  obs, act = jax.random.normal(jax.random.PRNGKey(4), (64, 40)), jax.random.uniform(jax.random.PRNGKey(5), (64, 6))
+  x = jnp.concatenate([obs, act], -1)
+  ours = networks.MLP((32, 32), 1, True).init(jax.random.PRNGKey(6), x)
+  theirs = FlaxMLP((32, 32), 1).init(jax.random.PRNGKey(6), x)
+  assert jax.tree.structure(ours) == jax.tree.structure(theirs)
+  jax.tree.map(np.testing.assert_array_equal, ours, theirs)
+  np.testing.assert_allclose(networks.MLP((32, 32), 1, True).apply(ours, x), FlaxMLP((32, 32), 1).apply(theirs, x),
+                             rtol=1e-6, atol=1e-6)

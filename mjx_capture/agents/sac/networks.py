@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Sequence
 
 import flax.linen as nn
@@ -9,6 +10,63 @@ import jax
 import jax.numpy as jnp
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # keeps exp(log_std) in a numerically safe band
+
+
+# Rows summed per partial sum in the gradients of LayerNorm's scale and bias (sum_rows).
+SUM_ROWS_BLOCK = 32
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(1,))
+def broadcast_rows(v, lead: tuple[int, ...]):
+  """v (F,) repeated over the leading axes `lead`, shape lead + (F,), whose gradient sums
+  over those axes in two stages (sum_rows)."""
+  return jnp.broadcast_to(v, lead + v.shape)
+
+
+def _broadcast_rows_fwd(v, lead):
+  return broadcast_rows(v, lead), None
+
+
+def _broadcast_rows_bwd(lead, _, g):
+  return (sum_rows(g.reshape((-1,) + g.shape[len(lead):])),)
+
+
+broadcast_rows.defvjp(_broadcast_rows_fwd, _broadcast_rows_bwd)
+
+
+def sum_rows(g):
+  """g (n, F) summed over its rows: blocks of SUM_ROWS_BLOCK rows first, then the blocks' sums.
+
+  The same sum as g.sum(0) to float rounding. Why two stages: XLA fuses the one-stage column
+  sum of LayerNorm's parameter gradients over a minibatch with its elementwise producers into a
+  kernel of 4-8 thread blocks, 16-108 us of a 250-350 us SAC update on an H200 (bench/RESULTS.md,
+  session 42); the first stage has n / SUM_ROWS_BLOCK times the outputs to spread over the card.
+  The barrier keeps XLA from folding the two sums back into one.
+  """
+  n = g.shape[0]
+  if n % SUM_ROWS_BLOCK or n <= SUM_ROWS_BLOCK:
+    return g.sum(0)
+  partial = g.reshape((n // SUM_ROWS_BLOCK, SUM_ROWS_BLOCK) + g.shape[1:]).sum(1)
+  return jax.lax.optimization_barrier(partial).sum(0)
+
+
+class LayerNorm(nn.Module):
+  """flax.linen.LayerNorm's defaults (over the last axis, epsilon 1e-6, the fast variance
+  E[x^2] - E[x]^2, a learned scale and bias under the same names and initial values), its
+  forward pass computed in the same operations in the same order; only the scale's and bias'
+  gradients differ: summed over the batch by sum_rows."""
+
+  epsilon: float = 1e-6
+
+  @nn.compact
+  def __call__(self, x):
+    lead, f = x.shape[:-1], x.shape[-1]
+    scale = self.param("scale", nn.initializers.ones, (f,), jnp.float32)
+    bias = self.param("bias", nn.initializers.zeros, (f,), jnp.float32)
+    mean = jnp.mean(x, -1, keepdims=True)
+    var = jnp.maximum(0.0, jnp.mean(jax.lax.square(x), -1, keepdims=True) - jax.lax.square(mean))
+    mul = jax.lax.rsqrt(var + self.epsilon) * broadcast_rows(scale, lead)
+    return (x - mean) * mul + broadcast_rows(bias, lead)
 
 
 class MLP(nn.Module):
@@ -21,7 +79,7 @@ class MLP(nn.Module):
     for h in self.hidden:
       x = nn.Dense(h)(x)
       if self.layer_norm:
-        x = nn.LayerNorm()(x)
+        x = LayerNorm()(x)
       x = nn.relu(x)
     return nn.Dense(self.out)(x)
 
