@@ -279,11 +279,11 @@ def _numpy_layer_norm_grads(x, scale, bias, dy, eps=1e-6):
   return xhat * scale + np.asarray(bias, np.float64), (dy * xhat).sum(0), dy.sum(0), dx
 
 
-@pytest.mark.parametrize("rows", [1, 20, 32, 96, 1024])
+@pytest.mark.parametrize("rows", [1, 20, 128, 384, 1024])
 def test_layer_norm_matches_flax_forward_and_numpy_gradients(rows):
   """networks.LayerNorm is flax's LayerNorm in the forward pass (same parameters, same values
   bit for bit op by op) and in its gradients to float rounding, checked against a float64
-  derivation; its scale and bias gradients are summed in two stages (sum_rows) at 64 rows and more."""
+  derivation; its scale and bias gradients are summed in two stages (sum_rows) from 2 x SUM_ROWS_BLOCK rows."""
   import flax.linen as nn
 
   from mjx_capture.agents.sac import networks
@@ -310,7 +310,7 @@ def test_layer_norm_matches_flax_forward_and_numpy_gradients(rows):
 def test_sum_rows_is_the_column_sum_in_two_stages():
   from mjx_capture.agents.sac import networks
 
-  for n in (1, 31, 32, 64, 100, 4096):
+  for n in (1, 31, 128, 256, 300, 4096):
     g = np.random.default_rng(n).normal(size=(n, 3, 5)).astype(np.float32)
     got = jax.jit(networks.sum_rows)(g)
     np.testing.assert_allclose(got, g.astype(np.float64).sum(0), rtol=1e-5, atol=1e-4)

@@ -12,8 +12,10 @@ import jax.numpy as jnp
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # keeps exp(log_std) in a numerically safe band
 
 
-# Rows summed per partial sum in the gradients of LayerNorm's scale and bias (sum_rows).
-SUM_ROWS_BLOCK = 32
+# Rows summed per partial sum in the gradients of LayerNorm's scale and bias (sum_rows): 128 rows
+# gave 2% (batch 1024) and 7% (batch 4096) more updates/s than 32 on an H200, A-B-B-A
+# (bench/RESULTS.md, session 42).
+SUM_ROWS_BLOCK = 128
 
 
 @functools.partial(jax.custom_vjp, nondiff_argnums=(1,))
@@ -39,9 +41,9 @@ def sum_rows(g):
 
   The same sum as g.sum(0) to float rounding. Why two stages: XLA fuses the one-stage column
   sum of LayerNorm's parameter gradients over a minibatch with its elementwise producers into a
-  kernel of 4-8 thread blocks, 16-108 us of a 250-350 us SAC update on an H200 (bench/RESULTS.md,
-  session 42); the first stage has n / SUM_ROWS_BLOCK times the outputs to spread over the card.
-  The barrier keeps XLA from folding the two sums back into one.
+  kernel of 4-8 thread blocks, 16-108 us of a 260-350 us SAC update at batch 1024 on an H200
+  (bench/RESULTS.md, session 42); the first stage has n / SUM_ROWS_BLOCK times the outputs to
+  spread over the card. The barrier keeps XLA from folding the two sums back into one.
   """
   n = g.shape[0]
   if n % SUM_ROWS_BLOCK or n <= SUM_ROWS_BLOCK:
