@@ -40,8 +40,8 @@ def check_choices(config: Any) -> None:
   """
   for f in dataclasses.fields(config):
     choices = f.metadata.get("choices")
-    if choices is None:
+    if not choices:  # as cli.py reads it: no list, no enum
       continue
     value = getattr(config, f.name)
-    check(value in choices,
-          f"{f.name} must be one of {', '.join(c if c else repr(c) for c in choices)}, got {value!r}")
+    shown = ", ".join("''" if c == "" else str(c) for c in choices)
+    check(value in choices, f"{f.name} must be one of {shown}, got {value!r}")

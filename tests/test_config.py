@@ -191,6 +191,7 @@ def test_every_choice_field_refuses_a_value_outside_its_choices(cls, field):
 
 
 def test_choice_fields_are_all_found():
-  # The six enum-like fields of the configs; a new one joins the test above by itself.
+  # The six choice fields of today's configs: a new one is tested above without a new test, and
+  # named here so that a field whose metadata lost its choices is noticed.
   names = sorted(f.name for _, f in _choice_fields())
   assert names == ["distance_from", "network_precision", "obs_mode", "select_on", "update_order", "warmup"]

@@ -282,8 +282,9 @@ def _numpy_layer_norm_grads(x, scale, bias, dy, eps=1e-6):
 @pytest.mark.parametrize("rows", [1, 20, 128, 384, 1024])
 def test_layer_norm_matches_flax_forward_and_numpy_gradients(rows):
   """networks.LayerNorm is flax's LayerNorm in the forward pass (same parameters, same values
-  bit for bit op by op) and in its gradients to float rounding, checked against a float64
-  derivation; its scale and bias gradients are summed in two stages (sum_rows) from 2 x SUM_ROWS_BLOCK rows."""
+  bit for bit op by op) and in its gradients to float rounding (against flax's and a float64
+  derivation); its scale and bias gradients are summed in two stages (sum_rows) at whole blocks
+  of SUM_ROWS_BLOCK rows, two or more."""
   import flax.linen as nn
 
   from mjx_capture.agents.sac import networks
@@ -305,6 +306,15 @@ def test_layer_norm_matches_flax_forward_and_numpy_gradients(rows):
   np.testing.assert_allclose(grads["params"]["scale"], want_scale, rtol=1e-4, atol=1e-4)
   np.testing.assert_allclose(grads["params"]["bias"], want_bias, rtol=1e-4, atol=1e-4)
   np.testing.assert_allclose(dx, want_dx, rtol=1e-4, atol=1e-4)
+  _, flax_vjp = jax.vjp(lambda p, x: nn.LayerNorm().apply(p, x), params, x)
+  flax_grads, flax_dx = jax.jit(flax_vjp)(dy)
+  jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5), grads, flax_grads)
+  np.testing.assert_allclose(dx, flax_dx, rtol=1e-5, atol=1e-5)
+  # The two stages reach the compiled gradient only where the rows are whole blocks (sum_rows).
+  grad_hlo = jax.jit(lambda p: jax.grad(lambda p: jnp.sum(networks.LayerNorm().apply(p, x) * dy))(p)).lower(
+      params).as_text()
+  two_stage = rows % networks.SUM_ROWS_BLOCK == 0 and rows > networks.SUM_ROWS_BLOCK
+  assert ("optimization_barrier" in grad_hlo) == two_stage
 
 
 def test_sum_rows_is_the_column_sum_in_two_stages():
@@ -344,3 +354,41 @@ def test_layer_norm_critics_keep_their_parameters_and_values():
   jax.tree.map(np.testing.assert_array_equal, ours, theirs)
   np.testing.assert_allclose(networks.MLP((32, 32), 1, True).apply(ours, x), FlaxMLP((32, 32), 1).apply(theirs, x),
                              rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("rows", [300, 1024])
+def test_layer_norm_twin_critics_have_flax_gradients(rows):
+  """The twin critics (one nn.vmap ensemble) with networks.LayerNorm against the same ensemble
+  built on flax's LayerNorm: the same Q values and parameter gradients to float rounding, at a
+  batch of whole blocks (1024: two stages) and one that is not (300: one stage)."""
+  import flax.linen as nn
+
+  from mjx_capture.agents.sac import networks
+
+  class FlaxMLP(nn.Module):
+    @nn.compact
+    def __call__(self, x):
+      for h in (64, 64):
+        x = nn.relu(nn.LayerNorm()(nn.Dense(h)(x)))
+      return nn.Dense(1)(x)
+
+  class FlaxTwins(nn.Module):
+    @nn.compact
+    def __call__(self, obs, action):
+      x = jnp.concatenate([obs, action], axis=-1)
+      ensemble = nn.vmap(FlaxMLP, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=None,
+                         out_axes=0, axis_size=2)
+      return ensemble(name="q")(x)[..., 0]
+
+  obs, act = jax.random.normal(jax.random.PRNGKey(7), (rows, 40)), jax.random.uniform(jax.random.PRNGKey(8), (rows, 6))
+  critic = networks.TwinCritic((64, 64), True)
+  params = networks.init_twins(critic, jax.random.PRNGKey(9), obs[:1], act[:1])
+  params = jax.tree.map(lambda a: a + 0.1 * jax.random.normal(jax.random.PRNGKey(10), a.shape), params)
+  target = jax.random.normal(jax.random.PRNGKey(11), (2, rows))
+
+  def loss(module):
+    return jax.jit(jax.value_and_grad(lambda p: jnp.mean((module.apply(p, obs, act) - target) ** 2)))
+
+  (ours, g_ours), (theirs, g_theirs) = loss(critic)(params), loss(FlaxTwins())(params)
+  np.testing.assert_allclose(ours, theirs, rtol=1e-6)
+  jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=2e-5, atol=1e-6), g_ours, g_theirs)

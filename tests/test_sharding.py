@@ -87,3 +87,45 @@ def test_train_cli_on_four_devices_resumes_on_one(result, tmp_path):
   with open(os.path.join(logdir, "train.csv")) as f:
     steps = [int(float(line.split(",")[0])) for line in f.readlines()[1:]]
   assert steps == [96, 192, 288, 384, 480]
+
+
+_LAYER_NORM_WORKER = """
+import json, jax, jax.numpy as jnp, numpy as np
+from mjx_capture.agents.sac import networks
+from mjx_capture.training import mesh as meshes
+mesh = meshes.make_mesh(jax.device_count())
+critic = networks.TwinCritic((64, 64), True)
+out = {}
+for rows in (512, 384, 1280):
+  obs, act = jax.random.normal(jax.random.PRNGKey(0), (rows, 40)), jax.random.uniform(jax.random.PRNGKey(1), (rows, 6))
+  params = networks.init_twins(critic, jax.random.PRNGKey(2), obs[:1], act[:1])
+  grad = jax.jit(jax.grad(lambda p, o, a: jnp.sum(critic.apply(p, o, a) ** 2)))
+  rows_split = meshes.batch_sharding(mesh)
+  o, a = jax.device_put(obs, rows_split), jax.device_put(act, rows_split)
+  lowered = grad.lower(params, o, a)
+  hlo = lowered.compile().as_text()
+  ref = grad(params, obs, act)  # on one device
+  got = grad(params, o, a)
+  err = max(float(jnp.max(jnp.abs(x - y)) / (jnp.max(jnp.abs(y)) + 1e-12)) for x, y in
+            zip(jax.tree.leaves(got), jax.tree.leaves(ref)))
+  out[rows] = {"all_gathers": hlo.count("all-gather"), "all_reduces": hlo.count("all-reduce("),
+               "two_stage": "optimization_barrier" in lowered.as_text(), "rel_err": err}
+print("RESULT " + json.dumps(out))
+"""
+
+
+def test_layer_norm_gradient_sums_stay_within_each_devices_rows():
+  """Minibatch rows split over 2 devices: the LayerNorm critics' two-stage gradient sums
+  (networks.sum_rows) are taken where each device's rows are whole blocks (512, 1280 rows) and
+  the one-stage sum elsewhere (384), so no gradient is gathered across devices, and the
+  gradients equal the one-device ones to float rounding."""
+  env = dict(os.environ, PYTHONPATH=ROOT,
+             XLA_FLAGS=(os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2").strip())
+  p = subprocess.run([sys.executable, "-c", _LAYER_NORM_WORKER], env=env, capture_output=True, text=True,
+                     timeout=600, cwd=ROOT)
+  lines = [ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")]
+  assert p.returncode == 0 and lines, p.stdout[-3000:] + p.stderr[-3000:]
+  out = json.loads(lines[-1][len("RESULT "):])
+  assert {k: v["two_stage"] for k, v in out.items()} == {"512": True, "384": False, "1280": True}
+  assert all(v["all_gathers"] == 0 for v in out.values()), out
+  assert all(v["rel_err"] < 1e-5 for v in out.values()), out

@@ -12,9 +12,8 @@ import jax.numpy as jnp
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # keeps exp(log_std) in a numerically safe band
 
 
-# Rows summed per partial sum in the gradients of LayerNorm's scale and bias (sum_rows): 128 rows
-# gave 2% (batch 1024) and 7% (batch 4096) more updates/s than 32 on an H200, A-B-B-A
-# (bench/RESULTS.md, session 42).
+# Rows summed per partial sum in the gradients of LayerNorm's scale and bias (sum_rows); chosen by
+# timing 32 against 128 on the GPU (bench/RESULTS.md, session 42).
 SUM_ROWS_BLOCK = 128
 
 
@@ -37,26 +36,30 @@ broadcast_rows.defvjp(_broadcast_rows_fwd, _broadcast_rows_bwd)
 
 
 def sum_rows(g):
-  """g (n, F) summed over its rows: blocks of SUM_ROWS_BLOCK rows first, then the blocks' sums.
+  """g (n, ...) summed over its first axis: blocks of SUM_ROWS_BLOCK rows first, then the
+  blocks' sums; the same sum as g.sum(0) to float rounding.
 
-  The same sum as g.sum(0) to float rounding. Why two stages: XLA fuses the one-stage column
-  sum of LayerNorm's parameter gradients over a minibatch with its elementwise producers into a
-  kernel of 4-8 thread blocks, 16-108 us of a 260-350 us SAC update at batch 1024 on an H200
-  (bench/RESULTS.md, session 42); the first stage has n / SUM_ROWS_BLOCK times the outputs to
-  spread over the card. The barrier keeps XLA from folding the two sums back into one.
+  Why two stages: the one-stage column sum of LayerNorm's parameter gradients over a minibatch is
+  fused by XLA with its elementwise producers into a GPU kernel of only 4-8 thread blocks (one
+  per 64-128 output columns), which dominated the update; the first stage has n / SUM_ROWS_BLOCK
+  times the outputs to spread over the card. The barrier keeps XLA from folding the two sums
+  back into one. The minibatch's rows may be split over every device of the process
+  (training/mesh.py), so the blocks are used only where each device's rows are whole blocks (a
+  block across two devices makes XLA gather the whole gradient on each); other row counts
+  (not a multiple of SUM_ROWS_BLOCK x devices) take the one-stage sum.
   """
   n = g.shape[0]
-  if n % SUM_ROWS_BLOCK or n <= SUM_ROWS_BLOCK:
+  if n % (SUM_ROWS_BLOCK * jax.device_count()) or n <= SUM_ROWS_BLOCK:
     return g.sum(0)
   partial = g.reshape((n // SUM_ROWS_BLOCK, SUM_ROWS_BLOCK) + g.shape[1:]).sum(1)
   return jax.lax.optimization_barrier(partial).sum(0)
 
 
 class LayerNorm(nn.Module):
-  """flax.linen.LayerNorm's defaults (over the last axis, epsilon 1e-6, the fast variance
-  E[x^2] - E[x]^2, a learned scale and bias under the same names and initial values), its
-  forward pass computed in the same operations in the same order; only the scale's and bias'
-  gradients differ: summed over the batch by sum_rows."""
+  """flax.linen.LayerNorm at its defaults (over the last axis, epsilon 1e-6, the fast variance
+  E[x^2] - E[x]^2 in at least float32, a learned scale and bias under the same names and
+  initial values), its forward pass computed in the same operations in the same order; only
+  the scale's and bias' gradients differ: summed over the batch by sum_rows."""
 
   epsilon: float = 1e-6
 
@@ -65,8 +68,9 @@ class LayerNorm(nn.Module):
     lead, f = x.shape[:-1], x.shape[-1]
     scale = self.param("scale", nn.initializers.ones, (f,), jnp.float32)
     bias = self.param("bias", nn.initializers.zeros, (f,), jnp.float32)
-    mean = jnp.mean(x, -1, keepdims=True)
-    var = jnp.maximum(0.0, jnp.mean(jax.lax.square(x), -1, keepdims=True) - jax.lax.square(mean))
+    stats = x.astype(jnp.promote_types(x.dtype, jnp.float32))  # flax's statistics are never half precision
+    mean = jnp.mean(stats, -1, keepdims=True)
+    var = jnp.maximum(0.0, jnp.mean(jax.lax.square(stats), -1, keepdims=True) - jax.lax.square(mean))
     mul = jax.lax.rsqrt(var + self.epsilon) * broadcast_rows(scale, lead)
     return (x - mean) * mul + broadcast_rows(bias, lead)
 
