@@ -56,16 +56,14 @@ def main(_):
   import numpy as np
 
   from bench import common
-  from mjx_capture.config import ConfigError, preset
+  from mjx_capture.config import preset
   from mjx_capture.task.env import CaptureEnv
   from mjx_capture.training.trainer import Trainer
 
   if FLAGS.seeds < 2:
     raise SystemExit("chunk_forms.py: --seeds must be > 1 (one seed has one form)")
-  try:
+  with common.config_errors_in_one_line("chunk_forms.py"):  # an unknown preset or a config it refuses
     cfg = preset(FLAGS.preset, env={"tactile": True}, train={"seeds": FLAGS.seeds})
-  except (ConfigError, ValueError) as e:  # an unknown preset or a config it refuses: one line
-    raise SystemExit(f"chunk_forms.py: {e}") from None
   per_chunk, starts = cfg.train.steps_per_chunk, cfg.agent.learning_starts
   # Chunk k covers env steps [k, k + 1) * per_chunk; its updates start in the iteration whose
   # steps reach learning_starts. Pure warm-up: (k + 1) * per_chunk < starts; pure learning:

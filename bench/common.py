@@ -141,6 +141,19 @@ def time_chunks(trainer, ts, chunks):
   return compile_s, float(np.median(times)), float(np.median(upd))
 
 
+@contextlib.contextmanager
+def config_errors_in_one_line(prog: str):
+  """A config a bench tool's flags build (--agent_set, --env_set, --preset) that the config
+  refuses, or a value parse_overrides cannot read, ends the process with one line naming `prog`
+  (as train.py's refusals do), not a traceback."""
+  from mjx_capture.config import ConfigError
+
+  try:
+    yield
+  except (ConfigError, ValueError) as e:
+    raise SystemExit(f"{prog}: {e}") from None
+
+
 def parse_overrides(items) -> dict:
   """name=JSON items (--agent_set, --env_set) as a flat mapping; JSON lists become tuples."""
   out = {}

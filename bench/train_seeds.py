@@ -149,7 +149,7 @@ def add_crossings(out: str, threshold: float) -> dict:
 
 
 def main(_):
-  from mjx_capture.config import ConfigError, preset
+  from mjx_capture.config import preset
   from mjx_capture.training import loop
 
   train = {k: getattr(FLAGS, k) for k in ("num_envs", "total_steps") if getattr(FLAGS, k)}
@@ -159,14 +159,12 @@ def main(_):
                heldout_episodes=FLAGS.final_episodes)
   if FLAGS.checkpoint_every is not None:
     train["checkpoint_every"] = FLAGS.checkpoint_every
-  agent = common.parse_overrides(FLAGS.agent_set)
-  agent.update({k: getattr(FLAGS, k) for k in ("batch_size", "utd", "learning_starts", "buffer_size")
-              if getattr(FLAGS, k) is not None})
-  try:
+  with common.config_errors_in_one_line("train_seeds.py"):  # a wrong --env_set/--agent_set name or value
+    agent = common.parse_overrides(FLAGS.agent_set)
+    agent.update({k: getattr(FLAGS, k) for k in ("batch_size", "utd", "learning_starts", "buffer_size")
+                  if getattr(FLAGS, k) is not None})
     cfg = preset(FLAGS.preset, env={**nested_overrides(FLAGS.env_set), "tactile": FLAGS.tactile}, agent=agent,
                  train=train)
-  except (ConfigError, ValueError) as e:  # a wrong --env_set/--agent_set name or value: one line
-    raise SystemExit(f"train_seeds.py: {e}") from None
   print(f"{FLAGS.seeds} seeds x {cfg.train.num_envs} envs, tactile={FLAGS.tactile}, "
         f"batch {cfg.agent.batch_size}, device {common.device_name()}", flush=True)
   try:

@@ -47,16 +47,17 @@ def main(_):
   print(f"{'num_envs':>8} {'compile_s':>9} {'train steps/s':>14} {'updates/s':>10} "
         f"{'bare env steps/s':>17} {'ratio':>6}")
   for n in map(int, FLAGS.num_envs):
-    agent = common.parse_overrides(FLAGS.agent_set)
-    # Learning from the first iteration whose n-step window is full (RunConfig checks it), unless
-    # --agent_set says otherwise; the preset as given tells n_step.
-    n_step = preset(FLAGS.preset, agent=agent).agent.n_step
-    agent.setdefault("learning_starts", 0 if n_step == 1 else n_step * n)
-    for k in ("batch_size", "utd", "buffer_size"):
-      if getattr(FLAGS, k) is not None:
-        agent[k] = getattr(FLAGS, k)
-    cfg = preset(FLAGS.preset, env={"tactile": FLAGS.tactile}, agent=agent,
-                 train={"num_envs": n, "iters_per_chunk": FLAGS.iters})
+    with common.config_errors_in_one_line("train_throughput.py"):  # a flag the config refuses
+      agent = common.parse_overrides(FLAGS.agent_set)
+      # Learning from the first iteration whose n-step window is full (RunConfig checks it),
+      # unless --agent_set says otherwise; the preset as given tells n_step.
+      n_step = preset(FLAGS.preset, agent=agent).agent.n_step
+      agent.setdefault("learning_starts", 0 if n_step == 1 else n_step * n)
+      for k in ("batch_size", "utd", "buffer_size"):
+        if getattr(FLAGS, k) is not None:
+          agent[k] = getattr(FLAGS, k)
+      cfg = preset(FLAGS.preset, env={"tactile": FLAGS.tactile}, agent=agent,
+                   train={"num_envs": n, "iters_per_chunk": FLAGS.iters})
     env = CaptureEnv(cfg.env)
     tr = Trainer(cfg, env)
     compile_s, t, upd = common.time_chunks(tr, tr.init(jax.random.PRNGKey(0)), FLAGS.chunks)

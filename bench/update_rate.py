@@ -135,7 +135,8 @@ def main(_):
         f"{'ops/update':>14}", flush=True)
   rows, name = [], "update_rate" + (f"_{FLAGS.tag}" if FLAGS.tag else "")
   for batch in map(int, FLAGS.batch_sizes):
-    cfg = learner_config(batch)
+    with common.config_errors_in_one_line("update_rate.py"):  # an --agent_set the config refuses
+      cfg = learner_config(batch)
     agent = agents.make(cfg, FLAGS.obs_size, 6)
     key = jax.random.PRNGKey(0)
     state = jax.tree.map(lambda x: jnp.array(x, copy=True), agent.init(key))  # no leaf shared: donated

@@ -86,3 +86,20 @@ def test_a_run_error_is_one_line_not_a_traceback(tmp_path):
   assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr[-2000:]
   last = r.stderr.strip().splitlines()[-1]
   assert last == f"train_seeds.py: --resume: no checkpoint in {tmp_path / 'run' / 'checkpoints'}", last
+
+
+@pytest.mark.parametrize("tool", ["train_seeds.py", "update_rate.py", "train_throughput.py"])
+@pytest.mark.parametrize("flag, message", [
+    ('--agent_set=update_order="x"', "update_order must be one of sb3, brax, got 'x'"),
+    ("--agent_set=batch_size=notjson",
+     "'batch_size=notjson': the value after = must be JSON (a number, true/false, \"text\", [a, b])")])
+def test_a_learner_option_the_config_refuses_is_one_line(tool, flag, message, tmp_path):
+  # The bench tools' --agent_set reaches the config's own checks (validation.check_choices); a
+  # refusal there, or a value that is not JSON, ends the tool in one line naming it.
+  r = subprocess.run([sys.executable, os.path.join(ROOT, "bench", tool), flag, "--batch_sizes=16",
+                      f"--out={tmp_path / 'x'}"] if tool == "update_rate.py" else
+                     [sys.executable, os.path.join(ROOT, "bench", tool), flag, f"--out={tmp_path / 'x'}"],
+                     capture_output=True, text=True, timeout=300, cwd=ROOT, env={**os.environ, "PYTHONPATH": ROOT})
+  assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr[-2000:]
+  assert r.stderr.strip().splitlines()[-1] == f"{tool}: {message}"
+  assert not (tmp_path / "x").exists()  # refused before any work
