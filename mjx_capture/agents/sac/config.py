@@ -68,16 +68,6 @@ class SACConfig(AgentConfig):
   independent, and XLA may schedule and fuse them together (issue 18's launch-bound update); the
   actor lags the critics by one update. In both, the temperature's step uses the log-probabilities
   of the actor the update starts from, at the current temperature."""
-  fused_passes: bool = False
-  """An update's network passes over the same minibatch share their kernels (issue 18's
-  launch-bound update): the actor runs once over next_obs and obs together (both passes use the
-  parameters the update starts from), and the critic passes run as one batched pass of stacked
-  members (networks.CriticMembers): the online twins at the batch's actions with the target twins
-  at the next actions, and in update_order "brax" also the online twins at the actor's actions,
-  whose gradients (critics, actor) then come from one backward pass. The same losses and
-  gradients; sums over twice the rows (zeros where a pass does not reach a gradient) round
-  differently, so long runs drift apart by rounding. False = one pass per use, as SB3 and brax.
-  Scalar critics only (critic_atoms 0)."""
   critic_atoms: int = 0
   """0 = each twin critic outputs one Q value (the paper). > 1: a distributional critic (C51, as
   FastTD3 and FastSAC use): each twin outputs a categorical distribution over this many evenly
@@ -110,8 +100,6 @@ class SACConfig(AgentConfig):
     check(0 <= self.actor_ema < 1, f"actor_ema must be in [0, 1), got {self.actor_ema}")
     check(self.critic_atoms == 0 or self.critic_atoms >= 2,
           f"critic_atoms must be 0 (a scalar critic) or >= 2, got {self.critic_atoms}")
-    check(not (self.fused_passes and self.critic_atoms), "fused_passes needs a scalar critic (critic_atoms 0), "
-          f"got critic_atoms {self.critic_atoms}")
     check(self.critic_v_min < self.critic_v_max,
           f"critic_v_min ({self.critic_v_min}) must be below critic_v_max ({self.critic_v_max})")
     check(all(h >= 1 for h in self.actor_hidden + self.critic_hidden), "hidden sizes must be >= 1")

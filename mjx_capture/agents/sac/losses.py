@@ -161,30 +161,22 @@ def make_update(cfg: SACConfig, nets: Networks) -> Callable:
   critic_loss, actor_loss, alpha_loss = make_losses(cfg, nets)
   actor_opt, critic_opt, alpha_opt = make_optimizers(cfg)
 
-  fused_grads = make_fused_grads(cfg, nets)
-
   def update(state: SACState, batch: Transition, key: jax.Array):
     with precision(cfg):
       return _update(state, batch, key)
-
-  def critic_step(state: SACState, critic_grad):
-    step, critic_opt_state = critic_opt.update(critic_grad, state.critic_opt, state.critic_params)
-    return optax.apply_updates(state.critic_params, step), critic_opt_state
 
   def _update(state: SACState, batch: Transition, key: jax.Array):
     k_critic, k_actor = jax.random.split(key)
     alpha = jnp.exp(state.log_alpha)
 
-    if cfg.fused_passes:
-      critic_grad, critic_metrics, actor_grad, actor_metrics, critic_params, critic_opt_state = fused_grads(
-          state, alpha, batch, k_critic, k_actor, critic_step)
-    else:
-      (_, critic_metrics), critic_grad = jax.value_and_grad(critic_loss, has_aux=True)(
-          state.critic_params, state.target_critic_params, state.actor_params, alpha, batch, k_critic)
-      critic_params, critic_opt_state = critic_step(state, critic_grad)
-      actor_critics = critic_params if cfg.update_order == "sb3" else state.critic_params
-      (_, actor_metrics), actor_grad = jax.value_and_grad(actor_loss, has_aux=True)(
-          state.actor_params, actor_critics, alpha, batch, k_actor)
+    (_, critic_metrics), critic_grad = jax.value_and_grad(critic_loss, has_aux=True)(
+        state.critic_params, state.target_critic_params, state.actor_params, alpha, batch, k_critic)
+    step, critic_opt_state = critic_opt.update(critic_grad, state.critic_opt, state.critic_params)
+    critic_params = optax.apply_updates(state.critic_params, step)
+
+    actor_critics = critic_params if cfg.update_order == "sb3" else state.critic_params
+    (_, actor_metrics), actor_grad = jax.value_and_grad(actor_loss, has_aux=True)(
+        state.actor_params, actor_critics, alpha, batch, k_actor)
     step, actor_opt_state = actor_opt.update(actor_grad, state.actor_opt, state.actor_params)
     actor_params = optax.apply_updates(state.actor_params, step)
 
@@ -201,74 +193,6 @@ def make_update(cfg: SACConfig, nets: Networks) -> Callable:
     return new, {**critic_metrics, **actor_metrics, **alpha_metrics, "alpha": alpha}
 
   return update
-
-
-def make_fused_grads(cfg: SACConfig, nets: Networks) -> Callable:
-  """SACConfig.fused_passes' gradients: grads(state, alpha, batch, k_critic, k_actor,
-  critic_step) -> (critic_grad, critic_metrics, actor_grad, actor_metrics, critic_params,
-  critic_opt_state), the critics stepped by critic_step(state, critic_grad). The same losses
-  (td_loss, policy_loss) and random draws as the separate passes of make_update, so the same
-  gradients to float rounding."""
-  actor = nets.actor
-  members = networks.CriticMembers(tuple(cfg.critic_hidden), cfg.critic_layer_norm)
-  sg = jax.lax.stop_gradient
-
-  def grads(state: SACState, alpha, batch: Transition, k_critic, k_actor, critic_step):
-    n = batch.obs.shape[0]
-    # One actor pass over next_obs (the critics' targets) and obs (the actor's loss), kept for its
-    # backward pass: the actor's gradient reaches only the obs rows (zero cotangents elsewhere).
-    (mean, log_std), actor_vjp = jax.vjp(
-        lambda p: actor.apply(p, jnp.concatenate([batch.next_obs, batch.obs])), state.actor_params)
-    next_a, next_logp = networks.sample_action(sg(mean[:n]), sg(log_std[:n]), k_critic)
-    x_data = jnp.concatenate([batch.obs, batch.action], axis=-1)
-    x_next = jnp.concatenate([batch.next_obs, next_a], axis=-1)
-
-    def twice(x):  # one input per twin
-      return jnp.broadcast_to(x, (2,) + x.shape)
-
-    def sampled(mean_o, log_std_o):
-      a, logp = networks.sample_action(mean_o, log_std_o, k_actor)
-      return jnp.concatenate([batch.obs, a], axis=-1), logp
-
-    def actor_grad_of(g_mean, g_log_std):
-      zeros = jnp.zeros_like(g_mean)
-      return actor_vjp((jnp.concatenate([zeros, g_mean]), jnp.concatenate([zeros, g_log_std])))[0]
-
-    if cfg.update_order == "brax":
-      # All gradients from the parameters the update starts from: online twins at the data,
-      # target twins at the next actions, online twins again (no critic gradient) at the actor's
-      # actions, in one pass; the critics' and the actor's gradients in one backward pass.
-      def joint(critic_params, mean_o, log_std_o):
-        x_pi, logp = sampled(mean_o, log_std_o)
-        q = members.apply(networks.stack_members(critic_params, sg(state.target_critic_params), sg(critic_params)),
-                          jnp.concatenate([twice(x_data), twice(x_next), twice(x_pi)]))
-        lc, cm = td_loss(cfg, q[0:2], q[2:4], next_logp, alpha, batch)
-        la, am = policy_loss(q[4:6], logp, alpha)
-        return lc + la, (cm, am)
-
-      (_, (cm, am)), (critic_grad, g_mean, g_log_std) = jax.value_and_grad(joint, argnums=(0, 1, 2), has_aux=True)(
-          state.critic_params, mean[n:], log_std[n:])
-      critic_params, critic_opt_state = critic_step(state, critic_grad)
-      return critic_grad, cm, actor_grad_of(g_mean, g_log_std), am, critic_params, critic_opt_state
-
-    # SB3's order: the critics' step (online and target twins in one pass), then the actor's
-    # loss on the stepped critics.
-    def critic_loss(critic_params):
-      q = members.apply(networks.stack_members(critic_params, sg(state.target_critic_params)),
-                        jnp.concatenate([twice(x_data), twice(x_next)]))
-      return td_loss(cfg, q[0:2], q[2:4], next_logp, alpha, batch)
-
-    (_, cm), critic_grad = jax.value_and_grad(critic_loss, has_aux=True)(state.critic_params)
-    critic_params, critic_opt_state = critic_step(state, critic_grad)
-
-    def actor_loss(mean_o, log_std_o):
-      x_pi, logp = sampled(mean_o, log_std_o)
-      return policy_loss(members.apply(critic_params, twice(x_pi)), logp, alpha)
-
-    (_, am), (g_mean, g_log_std) = jax.value_and_grad(actor_loss, argnums=(0, 1), has_aux=True)(mean[n:], log_std[n:])
-    return critic_grad, cm, actor_grad_of(g_mean, g_log_std), am, critic_params, critic_opt_state
-
-  return grads
 
 
 def make_policy(nets: Networks, deterministic: bool, cfg: SACConfig) -> Callable:

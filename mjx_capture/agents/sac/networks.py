@@ -127,30 +127,6 @@ class TwinCritic(nn.Module):
     return y[..., 0] if self.out == 1 else y
 
 
-class CriticMembers(nn.Module):
-  """TwinCritic's MLP with one set of parameters and one input per leading index: x (M, ..., in)
-  and parameters stacked to M on their leading axis (TwinCritic's tree, its "q" subtree's leaves
-  concatenated, e.g. the online twins then the target twins) -> (M, ...). Several critic passes
-  of an update (SACConfig.fused_passes) become one batched pass: one matrix product per layer
-  for all of them instead of one per pass."""
-
-  hidden: Sequence[int] = (256, 256)
-  layer_norm: bool = False
-  out: int = 1
-
-  @nn.compact
-  def __call__(self, x):
-    ensemble = nn.vmap(MLP, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=0, out_axes=0)
-    y = ensemble(self.hidden, self.out, self.layer_norm, name="q")(x)
-    return y[..., 0] if self.out == 1 else y
-
-
-def stack_members(*critic_params):
-  """TwinCritic parameter trees as one CriticMembers tree, their members in the order given."""
-  qs = [p["params"]["q"] for p in critic_params]
-  return {"params": {"q": jax.tree.map(lambda *a: jnp.concatenate(a), *qs)}}
-
-
 class _SeparateTwins(nn.Module):
   """Two critics as two modules: only to draw `init_twins`' initial parameters."""
 
