@@ -22,6 +22,10 @@ run() {
   echo "+ [$(( $(date +%s) - T0 )) s] $*" | tee -a "$LOG"
   timeout $(( $(left) - ${RUN_MARGIN_S:-5} )) "$@" 2>&1 | filt | tee -a "$LOG"
 }
+# at TREE [ENV=VALUE...]: sets IN, the prefix that runs a command from the checkout TREE with its
+# own code first on the path (an old_tree/ carried beside the working tree, or a patched copy),
+# for `run SECONDS "${IN[@]}" python3 ...` (timeout, in run, needs a program, hence env).
+at() { local t=$1; shift; IN=(env -C "$t" PYTHONPATH="/tmp/site:$t" "$@"); }
 # warm_up: the card's name and memory into the log, then imports and one GPU op in a process of
 # their own, so that no timed step is the fresh machine's first process.
 warm_up() {

@@ -23,8 +23,6 @@ grep -q '^SUM_ROWS_BLOCK = 128$' $B128/mjx_capture/agents/sac/networks.py || { e
 PROF=/tmp/traces
 pack() { [[ -d $PROF ]] && (cd "$PROF" && find . -name '*.trace.json.gz' -print0 | tar -czf "$OUT/traces.tar.gz" --null -T -); }
 trap pack EXIT
-# A command run from a tree with its code first on the path (timeout, in run, needs a program).
-at() { local t=$1; shift; IN=(env -C "$t" PYTHONPATH="/tmp/site:$t" "$@"); }
 PROF_XLA="XLA_FLAGS=$BASE_XLA --xla_enable_command_buffers_during_profiling=true"
 UR=(python3 bench/update_rate.py --out "$CSV" --batch_sizes 1024,4096 --layer_norm --updates 256 --repeats 5
     --profile_dir "$PROF" '--agent_set=network_precision="default"')

@@ -14,8 +14,6 @@ B32=$PWD B128=/tmp/tree128
 mkdir -p $B128 && cp -r mjx_capture bench models $B128/
 sed -i 's/^SUM_ROWS_BLOCK = 32$/SUM_ROWS_BLOCK = 128/' $B128/mjx_capture/agents/sac/networks.py
 grep -q '^SUM_ROWS_BLOCK = 128$' $B128/mjx_capture/agents/sac/networks.py || { echo "no 128-row copy" | tee -a "$LOG"; exit 2; }
-# A command run from a tree with its code first on the path (timeout, in run, needs a program).
-at() { local t=$1; shift; IN=(env -C "$t" PYTHONPATH="/tmp/site:$t" "$@"); }
 UR=(python3 bench/update_rate.py --out "$CSV" --batch_sizes 1024,4096 --layer_norm --updates 256 --repeats 5
     '--agent_set=network_precision="default"')
 BRAX='--agent_set=update_order="brax"'

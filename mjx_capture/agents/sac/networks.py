@@ -75,6 +75,23 @@ class LayerNorm(nn.Module):
     return (x - mean) * mul + broadcast_rows(bias, lead)
 
 
+class Dense(nn.Module):
+  """flax.linen.Dense at its defaults (a LeCun-normal kernel and a zero bias under the same names,
+  the same product and sum in the forward pass); only the bias' gradient differs: summed over
+  the batch by sum_rows. That column sum over the minibatch is the same narrow reduction as
+  LayerNorm's (one per hidden layer of every network, each backward pass)."""
+
+  features: int
+
+  @nn.compact
+  def __call__(self, x):
+    kernel = self.param("kernel", nn.initializers.lecun_normal(), (x.shape[-1], self.features), jnp.float32)
+    bias = self.param("bias", nn.initializers.zeros_init(), (self.features,), jnp.float32)
+    x, kernel, bias = nn.dtypes.promote_dtype(x, kernel, bias)
+    y = jax.lax.dot_general(x, kernel, (((x.ndim - 1,), (0,)), ((), ())))
+    return y + broadcast_rows(bias, y.shape[:-1])
+
+
 class MLP(nn.Module):
   hidden: Sequence[int]
   out: int
@@ -83,11 +100,11 @@ class MLP(nn.Module):
   @nn.compact
   def __call__(self, x):
     for h in self.hidden:
-      x = nn.Dense(h)(x)
+      x = Dense(h)(x)
       if self.layer_norm:
         x = LayerNorm()(x)
       x = nn.relu(x)
-    return nn.Dense(self.out)(x)
+    return Dense(self.out)(x)
 
 
 class Actor(nn.Module):
