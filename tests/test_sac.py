@@ -392,3 +392,69 @@ def test_layer_norm_twin_critics_have_flax_gradients(rows):
   (ours, g_ours), (theirs, g_theirs) = loss(critic)(params), loss(FlaxTwins())(params)
   np.testing.assert_allclose(ours, theirs, rtol=1e-6)
   jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=2e-5, atol=1e-6), g_ours, g_theirs)
+
+
+@pytest.mark.parametrize("rows", [1, 20, 384, 1024])
+def test_dense_matches_flax_forward_and_numpy_gradients(rows):
+  """networks.Dense is flax's Dense: the same parameters (names, shapes, initial values), the
+  same outputs bit for bit op by op, and gradients equal to flax's and to float64 ones (x^T dy,
+  the column sums of dy, dy W^T); the bias' column sum is taken in two stages (sum_rows) only at
+  whole blocks of SUM_ROWS_BLOCK rows, two or more."""
+  import flax.linen as nn
+
+  from mjx_capture.agents.sac import networks
+
+  x = jax.random.normal(jax.random.PRNGKey(0), (rows, 46))
+  ref = nn.Dense(32).init(jax.random.PRNGKey(1), x)
+  params = networks.Dense(32).init(jax.random.PRNGKey(1), x)
+  assert jax.tree.structure(ref) == jax.tree.structure(params)
+  jax.tree.map(np.testing.assert_array_equal, ref, params)
+  params = jax.tree.map(lambda a: a + 0.3 * jax.random.normal(jax.random.PRNGKey(2), a.shape), params)
+  with jax.disable_jit():
+    np.testing.assert_array_equal(networks.Dense(32).apply(params, x), nn.Dense(32).apply(params, x))
+  dy = jax.random.normal(jax.random.PRNGKey(3), (rows, 32))
+  _, vjp = jax.vjp(lambda p, x: networks.Dense(32).apply(p, x), params, x)
+  grads, dx = jax.jit(vjp)(dy)
+  x64, dy64 = np.asarray(x, np.float64), np.asarray(dy, np.float64)
+  w64 = np.asarray(params["params"]["kernel"], np.float64)
+  np.testing.assert_allclose(grads["params"]["kernel"], x64.T @ dy64, rtol=1e-4, atol=1e-4)
+  np.testing.assert_allclose(grads["params"]["bias"], dy64.sum(0), rtol=1e-4, atol=1e-4)
+  np.testing.assert_allclose(dx, dy64 @ w64.T, rtol=1e-4, atol=1e-4)
+  _, flax_vjp = jax.vjp(lambda p, x: nn.Dense(32).apply(p, x), params, x)
+  flax_grads, flax_dx = jax.jit(flax_vjp)(dy)
+  jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5), grads, flax_grads)
+  np.testing.assert_allclose(dx, flax_dx, rtol=1e-5, atol=1e-5)
+  grad_hlo = jax.jit(lambda p: jax.grad(lambda p: jnp.sum(networks.Dense(32).apply(p, x) * dy))(p)).lower(
+      params).as_text()
+  two_stage = rows % networks.SUM_ROWS_BLOCK == 0 and rows > networks.SUM_ROWS_BLOCK
+  assert ("optimization_barrier" in grad_hlo) == two_stage
+
+
+def test_actor_keeps_flax_dense_parameters_and_actions():
+  """The actor on networks.Dense has the parameter tree, initial values and outputs of the same
+  actor on flax's Dense: checkpoints and exported policies from before it load and act alike."""
+  import flax.linen as nn
+
+  from mjx_capture.agents.sac import networks
+
+  class MLP(nn.Module):  # flax names it MLP_0 inside the actor, as networks.MLP
+    @nn.compact
+    def __call__(self, x):
+      for h in (64, 64):
+        x = nn.relu(nn.Dense(h)(x))
+      return nn.Dense(12)(x)
+
+  class FlaxActor(nn.Module):
+    @nn.compact
+    def __call__(self, obs):
+      mean, log_std = jnp.split(MLP()(obs), 2, axis=-1)
+      return mean, jnp.clip(log_std, networks.LOG_STD_MIN, networks.LOG_STD_MAX)
+
+  obs = jax.random.normal(jax.random.PRNGKey(4), (300, 40))
+  ours = networks.Actor(6, (64, 64)).init(jax.random.PRNGKey(5), obs)
+  theirs = FlaxActor().init(jax.random.PRNGKey(5), obs)
+  assert jax.tree.structure(ours) == jax.tree.structure(theirs)
+  jax.tree.map(np.testing.assert_array_equal, ours, theirs)
+  with jax.disable_jit():
+    jax.tree.map(np.testing.assert_array_equal, networks.Actor(6, (64, 64)).apply(theirs, obs),
+                 FlaxActor().apply(theirs, obs))

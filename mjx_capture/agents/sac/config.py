@@ -27,8 +27,9 @@ class SACConfig(AgentConfig):
   """Each twin critic's hidden sizes (paper: (s+a) x 256 x 256 x 1)."""
   critic_layer_norm: bool = False
   """LayerNorm after each critic hidden layer (not in the paper; FastTD3/FastSAC use it). Its
-  scale and bias gradients are summed over the minibatch in blocks (networks.sum_rows), faster on
-  a GPU where batch_size is a multiple of 128 x devices; other sizes take the one-stage sum."""
+  scale and bias gradients, like every layer's bias gradient, are summed over the minibatch in
+  blocks (networks.sum_rows), faster on a GPU where batch_size is a multiple of 128 x devices;
+  other sizes take the one-stage sum."""
   actor_lr: float = 3e-4
   """Actor Adam learning rate (paper: 3e-4)."""
   critic_lr: float = 3e-4

@@ -12,8 +12,8 @@ import jax.numpy as jnp
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # keeps exp(log_std) in a numerically safe band
 
 
-# Rows summed per partial sum in the gradients of LayerNorm's scale and bias (sum_rows); chosen by
-# timing 32 against 128 on the GPU (bench/RESULTS.md, session 42).
+# Rows summed per partial sum in the gradients of the layers' biases and LayerNorm's scale and
+# bias (sum_rows); chosen by timing 32 against 128 on the GPU (bench/RESULTS.md, session 42).
 SUM_ROWS_BLOCK = 128
 
 
@@ -42,7 +42,8 @@ def sum_rows(g):
   Why two stages: the one-stage column sum of LayerNorm's parameter gradients over a minibatch is
   fused by XLA with its elementwise producers into a GPU kernel of only 4-8 thread blocks (one
   per 64-128 output columns), which dominated the update; the first stage has n / SUM_ROWS_BLOCK
-  times the outputs to spread over the card. The barrier keeps XLA from folding the two sums
+  times the outputs to spread over the card. The layers' bias gradients (Dense) are the same
+  column sums, smaller (bench/RESULTS.md, sessions 42-43). The barrier keeps XLA from folding the two sums
   back into one. The minibatch's rows may be split over every device of the process
   (training/mesh.py), so the blocks are used only where each device's rows are whole blocks (a
   block across two devices makes XLA gather the whole gradient on each); other row counts
