@@ -172,10 +172,11 @@ def parse_overrides(items) -> dict:
 _NO_WORK_OPS = frozenset({"parameter", "get-tuple-element", "tuple", "constant", "bitcast", "after-all",
                           "partition-id", "replica-id", "opt-barrier", "while", "call", "conditional"})
 _BODY = re.compile(r"body=%?([\w.\-]+)")
-_BRANCH = re.compile(r"(?:true_computation|false_computation)=%?([\w.\-]+)")
+# A conditional's branches: true_computation=/false_computation= (a predicate), or
+# branch_computations={a, b, ...} (an index); one pattern, one group per form.
+_BRANCHES = re.compile(r"(?:true_computation|false_computation)=%?([\w.\-]+)|branch_computations=\{([^}]*)\}")
 _CALLED = re.compile(r"to_apply=%?([\w.\-]+)")
 _OPCODE = re.compile(r"\s([a-z][\w\-]*)\(")  # after a result's type, which may be a tuple
-_BRANCHES = re.compile(r"branch_computations=\{([^}]*)\}")
 
 
 def loop_body_ops(hlo_text: str) -> int:
@@ -205,9 +206,8 @@ def loop_body_ops(hlo_text: str) -> int:
         runs[current] += body
         bodies += body
       elif opcode == "conditional":
-        runs[current] += _BRANCH.findall(line)
-        for group in _BRANCHES.findall(line):
-          runs[current] += [c.strip().lstrip("%") for c in group.split(",")]
+        for one, group in _BRANCHES.findall(line):
+          runs[current] += [one] if one else [c.strip().lstrip("%") for c in group.split(",")]
   if not bodies:
     raise ValueError("the program has no while loop")
 

@@ -66,11 +66,11 @@ def device_ops(events: list[dict]) -> list[dict]:
           if (e["pid"], e.get("tid")) in keep or (not xla_ops and (e["pid"], e.get("tid")) not in named)]
 
 
-def busy_us(events: list[dict], per: int = 1) -> float:
+def busy_us(events: list[dict], per: int = 1, kernels: list[dict] | None = None) -> float:
   """The union of the device kernels' intervals, per `per`: time the device had work, overlapping
-  streams counted once."""
+  streams counted once. `kernels`: device_ops(events) where the caller has it already."""
   spans = sorted((float(e.get("ts", 0.0)), float(e.get("ts", 0.0)) + float(e.get("dur", 0.0)))
-                 for e in device_ops(events))
+                 for e in (device_ops(events) if kernels is None else kernels))
   total, end = 0.0, float("-inf")
   for a, b in spans:
     if b > end:
@@ -79,12 +79,13 @@ def busy_us(events: list[dict], per: int = 1) -> float:
   return total / per
 
 
-def summarize(events: list[dict], per: int = 1) -> list[OpTime]:
-  """Device time and calls by kernel name, per `per`, longest first."""
+def summarize(events: list[dict], per: int = 1, kernels: list[dict] | None = None) -> list[OpTime]:
+  """Device time and calls by kernel name, per `per`, longest first. `kernels`: device_ops(events)
+  where the caller has it already."""
   if per < 1:
     raise ValueError(f"per must be >= 1, got {per}")
   us, calls = collections.defaultdict(float), collections.Counter()
-  for e in device_ops(events):
+  for e in (device_ops(events) if kernels is None else kernels):
     us[e["name"]] += float(e.get("dur", 0.0))
     calls[e["name"]] += 1
   return sorted((OpTime(n, calls[n] / per, us[n] / per) for n in us), key=lambda o: (-o.us, o.name))
@@ -95,11 +96,12 @@ def rows(events: list[dict], name: str, batch: int, updates: int, ups: float) ->
   rows (benchmark, num_envs, metric, value) of device_us_per_update_b<batch> (kernel time summed
   over streams) and device_busy_share_b<batch> (the kernels' union over the timed wall time of an
   update); no rows where the trace has no kernels."""
-  ops = summarize(events, updates)
+  kernels = device_ops(events)  # once: a trace holds hundreds of thousands of events
+  ops = summarize(events, updates, kernels)
   if not ops:
     return ops, []
   return ops, [(name, "", f"device_us_per_update_b{batch}", sum(o.us for o in ops)),
-               (name, "", f"device_busy_share_b{batch}", busy_us(events, updates) * ups / 1e6)]
+               (name, "", f"device_busy_share_b{batch}", busy_us(events, updates, kernels) * ups / 1e6)]
 
 
 def load(path: str) -> list[dict]:

@@ -63,3 +63,20 @@ def test_a_program_without_a_loop_is_refused():
   text = jax.jit(lambda c: c * 2).lower(jnp.ones(3)).compile().as_text()
   with pytest.raises(ValueError, match="no while loop"):
     common.loop_body_ops(text)
+
+
+def test_both_spellings_of_a_conditionals_branches_count_alike():
+  """XLA prints a two-way conditional's branches as branch_computations={a, b} (what jax 0.11.2
+  compiles) or as true_computation=a, false_computation=b (a predicate's form in other HLO
+  text); either way both branches count."""
+  import re
+
+  def body(c):
+    return jax.lax.cond(c[0, 0] > 0, _chain(2), _chain(3), jnp.tanh(c @ c))
+
+  fn = jax.jit(lambda c: jax.lax.scan(lambda c, _: (body(c), None), c, None, 4)[0])
+  text = fn.lower(jnp.ones((4, 4))).compile().as_text()
+  pattern = re.compile(r"branch_computations=\{%?([\w.\-]+), %?([\w.\-]+)\}")
+  assert len(pattern.findall(text)) == 1
+  predicate_form = pattern.sub(r"true_computation=%\1, false_computation=%\2", text)
+  assert common.loop_body_ops(predicate_form) == common.loop_body_ops(text) > _ops(_chain(1), jnp.ones((4, 4)))
