@@ -27,6 +27,11 @@ class Agent:
   """policy_params(state) -> what an exported policy needs to act."""
   policy_meta: dict
   """JSON-able description with which `agents.inference` rebuilds `act` from exported params."""
+  loop_form: Optional[tuple[Callable, Callable, Callable]] = None
+  """(pack, packed_update, unpack): the form a loop of updates steps in, where it differs from
+  the state (e.g. each network's parameters as one vector, SACConfig.flat_optimizer): the loop
+  runs packed_update(pack(state), batch, key) and returns unpack of its result, the same update
+  rule as `update`. None = `update` on the state as is."""
   behaviour_params: Optional[Callable[[Any], Any]] = None
   """behaviour_params(state) -> the parameters `explore` acts with while training, where they
   differ from policy_params (e.g. an averaged actor is evaluated, the current one explores);

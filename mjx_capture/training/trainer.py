@@ -114,7 +114,7 @@ def update_loop(agent, agent_state, buffer: replay.ReplayState, key: jax.Array, 
   update i being split(key, n)[i], as if each were drawn inside the loop; the loop is a lax.scan
   unrolled by `unroll` (TrainConfig.update_unroll). With n_step > 1 the minibatches are n-step
   transitions (replay.sample_nstep; `rows_per_add` = envs per replay group, `pinned` = the
-  group's pinned rows)."""
+  group's pinned rows). An agent with a `loop_form` is stepped in that form (Agent.loop_form)."""
   keys = jax.random.split(key, n)
   if n_step == 1:
     draw = lambda k: replay.sample(buffer, k, batch_size, groups)
@@ -123,12 +123,14 @@ def update_loop(agent, agent_state, buffer: replay.ReplayState, key: jax.Array, 
   batches = jax.vmap(lambda k: shard_batch(draw(k)))(keys)
   batches = batches.replace(obs=normalize(batches.obs), next_obs=normalize(batches.next_obs))
 
+  pack, update, unpack = agent.loop_form or ((lambda s: s), agent.update, (lambda s: s))
+
   def one(s, xs):
     batch, k = xs
-    return agent.update(s, batch, jax.random.fold_in(k, 1))
+    return update(s, batch, jax.random.fold_in(k, 1))
 
-  s, m = jax.lax.scan(one, agent_state, (batches, keys), unroll=min(unroll, n))
-  return s, jax.tree.map(jnp.mean, m)
+  s, m = jax.lax.scan(one, pack(agent_state), (batches, keys), unroll=min(unroll, n))
+  return unpack(s), jax.tree.map(jnp.mean, m)
 
 
 class Trainer:

@@ -20,6 +20,7 @@ def make_agent(cfg: SACConfig, obs_size: int, action_size: int) -> Agent:
       # With actor_ema, evaluation and export use the average; exploration the current actor.
       policy_params=lambda state: state.actor_params if state.ema_actor_params is None else state.ema_actor_params,
       behaviour_params=lambda state: state.actor_params,
+      loop_form=losses.make_packed(cfg, nets) if cfg.flat_optimizer else None,
       policy_meta={"agent": cfg.name, "action_size": action_size, "actor_hidden": list(cfg.actor_hidden),
                    "network_precision": cfg.network_precision},
   )

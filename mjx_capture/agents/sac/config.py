@@ -58,9 +58,11 @@ class SACConfig(AgentConfig):
   flat_optimizer: bool = False
   """Adam (and the gradient clip) run on each network's parameters raveled into one vector
   (optax.flatten) instead of leaf by leaf: the same update rule in a few large kernels instead
-  of a few per layer (issue 18's launch-bound update). Without a clip the steps are the same to
-  float rounding; with one, the global norm sums in another order, so long runs drift apart by
-  rounding. False = per leaf, as optax and brax do."""
+  of a few per layer (issue 18's launch-bound update). Inside a loop of updates the parameters
+  stay vectors too (Agent.loop_form, losses.make_packed), so that the optimiser's step and the
+  Polyak average are one pass per network and the ravel is paid once per loop. Without a clip
+  the steps are the same to float rounding; with one, the global norm sums in another order, so
+  long runs drift apart by rounding. False = per leaf, as optax and brax do."""
   update_order: str = dataclasses.field(default="sb3", metadata={"choices": UPDATE_ORDERS})
   """Which critics the actor's step of an update is taken on. "sb3" (SB3, the reference's
   library): the critics' step first, then the actor's on the stepped critics. "brax" (brax's

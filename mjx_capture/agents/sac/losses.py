@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from mjx_capture.agents.flat import FlatLayout
 from mjx_capture.agents.replay import Transition
 from mjx_capture.agents.sac import networks
 from mjx_capture.agents.sac.config import SACConfig
@@ -158,8 +159,45 @@ def make_update(cfg: SACConfig, nets: Networks) -> Callable:
   """update(state, batch, key) -> (state, metrics): one critic, actor, temperature and target
   step (SB3's order: critics on the current temperature, then actor, then temperature; with
   SACConfig.update_order "brax" the actor's gradient is taken on the critics before their step)."""
+  return _make_step(cfg, nets, lambda p: p, lambda p: p, *make_optimizers(cfg))
+
+
+def make_packed(cfg: SACConfig, nets: Networks) -> tuple[Callable, Callable, Callable]:
+  """SACConfig.flat_optimizer's form of a loop of updates: (pack, packed_update, unpack).
+  pack(state) holds each network's parameters (the actor's, the critics', the target critics',
+  the averaged actor's) as one vector (agents/flat.py), in which the optimiser's state already
+  is (optax.flatten's); packed_update steps that form with the update rule of make_update, so
+  that Adam, its step and the Polyak average are one elementwise pass per network instead of a
+  few per layer, and the vectors are raveled once per loop rather than in every update (what
+  optax.flatten alone does); unpack(packed) is the state again."""
+  shapes = jax.eval_shape(lambda: init(cfg, nets, jax.random.PRNGKey(0)))
+  actor, critic = FlatLayout.of(shapes.actor_params), FlatLayout.of(shapes.critic_params)
+  inner = (_adam(learning_rate(cfg, cfg.actor_lr), cfg.max_grad_norm, flat=False),
+           _adam(learning_rate(cfg, cfg.critic_lr), cfg.max_grad_norm, flat=False),
+           optax.adam(learning_rate(cfg, cfg.alpha_lr)))
+
+  def convert(state: SACState, a, c) -> SACState:
+    ema = None if state.ema_actor_params is None else a(state.ema_actor_params)
+    return state.replace(actor_params=a(state.actor_params), critic_params=c(state.critic_params),
+                         target_critic_params=c(state.target_critic_params), ema_actor_params=ema)
+
+  def pack(state: SACState) -> SACState:
+    if not cfg.flat_optimizer:
+      raise ValueError("make_packed is flat_optimizer's form: its optimiser state is over one vector")
+    return convert(state, actor.ravel, critic.ravel)
+
+  def unpack(packed: SACState) -> SACState:
+    return convert(packed, actor.unravel, critic.unravel)
+
+  return pack, _make_step(cfg, nets, actor.unravel, critic.unravel, *inner), unpack
+
+
+def _make_step(cfg: SACConfig, nets: Networks, actor_tree: Callable, critic_tree: Callable,
+               actor_opt, critic_opt, alpha_opt) -> Callable:
+  """The update of a state whose parameters actor_tree / critic_tree turn into the networks'
+  trees (the identity, or FlatLayout.unravel for make_packed's vectors); the optimisers step the
+  parameters as stored."""
   critic_loss, actor_loss, alpha_loss = make_losses(cfg, nets)
-  actor_opt, critic_opt, alpha_opt = make_optimizers(cfg)
 
   def update(state: SACState, batch: Transition, key: jax.Array):
     with precision(cfg):
@@ -169,14 +207,16 @@ def make_update(cfg: SACConfig, nets: Networks) -> Callable:
     k_critic, k_actor = jax.random.split(key)
     alpha = jnp.exp(state.log_alpha)
 
-    (_, critic_metrics), critic_grad = jax.value_and_grad(critic_loss, has_aux=True)(
-        state.critic_params, state.target_critic_params, state.actor_params, alpha, batch, k_critic)
+    (_, critic_metrics), critic_grad = jax.value_and_grad(
+        lambda c: critic_loss(critic_tree(c), critic_tree(state.target_critic_params), actor_tree(state.actor_params),
+                              alpha, batch, k_critic), has_aux=True)(state.critic_params)
     step, critic_opt_state = critic_opt.update(critic_grad, state.critic_opt, state.critic_params)
     critic_params = optax.apply_updates(state.critic_params, step)
 
     actor_critics = critic_params if cfg.update_order == "sb3" else state.critic_params
-    (_, actor_metrics), actor_grad = jax.value_and_grad(actor_loss, has_aux=True)(
-        state.actor_params, actor_critics, alpha, batch, k_actor)
+    (_, actor_metrics), actor_grad = jax.value_and_grad(
+        lambda a: actor_loss(actor_tree(a), critic_tree(actor_critics), alpha, batch, k_actor),
+        has_aux=True)(state.actor_params)
     step, actor_opt_state = actor_opt.update(actor_grad, state.actor_opt, state.actor_params)
     actor_params = optax.apply_updates(state.actor_params, step)
 
