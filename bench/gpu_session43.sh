@@ -8,6 +8,8 @@
 #      profiling); the trace.json.gz files come back as traces.tar.gz;
 #   2. the trainer (bench/train_throughput.py, gpu_horizon, 256 envs), the same four.
 #   carry: [".whl"];  command: BUDGET=430 bash bench/gpu_session43.sh
+# It ran at d31e027, the one commit with fused_passes (taken out in the next): check that commit
+# out to run it again; later checkouts refuse --agent_set=fused_passes.
 # Comes back: $OUT/log.txt, $OUT/results.csv, $OUT/traces.tar.gz.
 set -uo pipefail
 cd "$(dirname "$0")/.."

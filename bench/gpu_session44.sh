@@ -7,9 +7,11 @@
 # critics, TF32) unless said:
 #   1. the learner alone, batch 1024 and 4096, A-B-B-A (per leaf, flat, flat, per leaf), the
 #      first pair profiled (kernels per update; CUDA graphs kept while profiling);
-#   2. the paper preset's learner (no LayerNorm, the process's precision), b1024, per leaf / flat;
-#   3. the trainer (gpu_horizon, 256 envs), per leaf / flat.
-#   carry: [".whl"];  command: BUDGET=420 bash bench/gpu_session44.sh
+#   2. the trainer (gpu_horizon, 256 envs), per leaf / flat;
+#   3. the paper preset's learner (no LayerNorm, the process's precision), b1024, per leaf / flat
+#      (last: its compile autotunes at `highest`, about 50 s).
+# The needs are session 43's timings (a learner run 45-50 s, a trainer run about 65 s).
+#   carry: [".whl"];  command: BUDGET=540 bash bench/gpu_session44.sh
 # Comes back: $OUT/log.txt, $OUT/results.csv, $OUT/traces.tar.gz (batch 1024's traces).
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -22,15 +24,15 @@ pack() { [[ -d $PROF ]] && (cd "$PROF" && find . -path '*_b1024/*' -name '*.trac
 trap pack EXIT
 UR=(python3 bench/update_rate.py --out "$CSV" --batch_sizes 1024,4096 --layer_norm --updates 256 --repeats 5
     '--agent_set=network_precision="default"')
-run 40 "${PROF_ENV[@]}" "${UR[@]}" --profile_dir "$PROF" --agent_set=flat_optimizer=false --tag flatloop_leaf_p1
-run 40 "${PROF_ENV[@]}" "${UR[@]}" --profile_dir "$PROF" --agent_set=flat_optimizer=true --tag flatloop_flat_p1
-run 35 "${UR[@]}" --agent_set=flat_optimizer=true --tag flatloop_flat_p2
-run 35 "${UR[@]}" --agent_set=flat_optimizer=false --tag flatloop_leaf_p2
+run 55 "${PROF_ENV[@]}" "${UR[@]}" --profile_dir "$PROF" --agent_set=flat_optimizer=false --tag flatloop_leaf_p1
+run 55 "${PROF_ENV[@]}" "${UR[@]}" --profile_dir "$PROF" --agent_set=flat_optimizer=true --tag flatloop_flat_p1
+run 50 "${UR[@]}" --agent_set=flat_optimizer=true --tag flatloop_flat_p2
+run 50 "${UR[@]}" --agent_set=flat_optimizer=false --tag flatloop_leaf_p2
+TT=(python3 bench/train_throughput.py --out "$CSV" --preset gpu_horizon --num_envs 256 --iters 50 --chunks 3
+    --bare_env=false)
+run 70 "${TT[@]}" --agent_set=flat_optimizer=false --tag flatloop_leaf
+run 70 "${TT[@]}" --agent_set=flat_optimizer=true --tag flatloop_flat
 PAPER=(python3 bench/update_rate.py --out "$CSV" --batch_sizes 1024 --updates 256 --repeats 5)
 run 70 "${PAPER[@]}" --agent_set=flat_optimizer=false --tag paper_flatloop_leaf
 run 70 "${PAPER[@]}" --agent_set=flat_optimizer=true --tag paper_flatloop_flat
-TT=(python3 bench/train_throughput.py --out "$CSV" --preset gpu_horizon --num_envs 256 --iters 50 --chunks 3
-    --bare_env=false)
-run 60 "${TT[@]}" --agent_set=flat_optimizer=false --tag flatloop_leaf
-run 60 "${TT[@]}" --agent_set=flat_optimizer=true --tag flatloop_flat
 echo "done at $(( $(date +%s) - T0 )) s" | tee -a "$LOG"

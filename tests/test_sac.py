@@ -313,7 +313,7 @@ def test_layer_norm_matches_flax_forward_and_numpy_gradients(rows):
   # The two stages reach the compiled gradient only where the rows are whole blocks (sum_rows).
   grad_hlo = jax.jit(lambda p: jax.grad(lambda p: jnp.sum(networks.LayerNorm().apply(p, x) * dy))(p)).lower(
       params).as_text()
-  two_stage = rows % networks.SUM_ROWS_BLOCK == 0 and rows > networks.SUM_ROWS_BLOCK
+  two_stage = rows % (networks.SUM_ROWS_BLOCK * jax.device_count()) == 0 and rows > networks.SUM_ROWS_BLOCK
   assert ("optimization_barrier" in grad_hlo) == two_stage
 
 
@@ -426,7 +426,7 @@ def test_dense_matches_flax_forward_and_numpy_gradients(rows):
   np.testing.assert_allclose(dx, flax_dx, rtol=1e-5, atol=1e-5)
   grad_hlo = jax.jit(lambda p: jax.grad(lambda p: jnp.sum(networks.Dense(32).apply(p, x) * dy))(p)).lower(
       params).as_text()
-  two_stage = rows % networks.SUM_ROWS_BLOCK == 0 and rows > networks.SUM_ROWS_BLOCK
+  two_stage = rows % (networks.SUM_ROWS_BLOCK * jax.device_count()) == 0 and rows > networks.SUM_ROWS_BLOCK
   assert ("optimization_barrier" in grad_hlo) == two_stage
 
 

@@ -96,9 +96,8 @@ def test_a_run_error_is_one_line_not_a_traceback(tmp_path):
 def test_a_learner_option_the_config_refuses_is_one_line(tool, flag, message, tmp_path):
   # The bench tools' --agent_set reaches the config's own checks (validation.check_choices); a
   # refusal there, or a value that is not JSON, ends the tool in one line naming it.
-  r = subprocess.run([sys.executable, os.path.join(ROOT, "bench", tool), flag, "--batch_sizes=16",
-                      f"--out={tmp_path / 'x'}"] if tool == "update_rate.py" else
-                     [sys.executable, os.path.join(ROOT, "bench", tool), flag, f"--out={tmp_path / 'x'}"],
+  extra = ["--batch_sizes=16"] if tool == "update_rate.py" else []
+  r = subprocess.run([sys.executable, os.path.join(ROOT, "bench", tool), flag, *extra, f"--out={tmp_path / 'x'}"],
                      capture_output=True, text=True, timeout=300, cwd=ROOT, env={**os.environ, "PYTHONPATH": ROOT})
   assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr[-2000:]
   assert r.stderr.strip().splitlines()[-1] == f"{tool}: {message}"

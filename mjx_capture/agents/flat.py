@@ -17,15 +17,14 @@ import jax.numpy as jnp
 class FlatLayout:
   treedef: Any
   shapes: tuple[tuple[int, ...], ...]
-  dtype: Any
 
   @classmethod
   def of(cls, tree) -> "FlatLayout":
     leaves, treedef = jax.tree.flatten(tree)
     dtypes = {jnp.dtype(leaf.dtype) for leaf in leaves}
-    if len(dtypes) != 1:
+    if len(dtypes) != 1:  # one vector holds one dtype: concatenating would promote silently
       raise ValueError(f"a flat layout needs leaves of one dtype, got {sorted(map(str, dtypes))}")
-    return cls(treedef, tuple(tuple(leaf.shape) for leaf in leaves), dtypes.pop())
+    return cls(treedef, tuple(tuple(leaf.shape) for leaf in leaves))
 
   @property
   def size(self) -> int:

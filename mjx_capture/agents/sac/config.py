@@ -27,9 +27,8 @@ class SACConfig(AgentConfig):
   """Each twin critic's hidden sizes (paper: (s+a) x 256 x 256 x 1)."""
   critic_layer_norm: bool = False
   """LayerNorm after each critic hidden layer (not in the paper; FastTD3/FastSAC use it). Its
-  scale and bias gradients, like every layer's bias gradient, are summed over the minibatch in
-  blocks (networks.sum_rows), faster on a GPU where batch_size is a multiple of 128 x devices;
-  other sizes take the one-stage sum."""
+  scale and bias gradients are summed over the minibatch in blocks (networks.sum_rows), faster on
+  a GPU where batch_size is a multiple of 128 x devices; other sizes take the one-stage sum."""
   actor_lr: float = 3e-4
   """Actor Adam learning rate (paper: 3e-4)."""
   critic_lr: float = 3e-4
@@ -60,7 +59,8 @@ class SACConfig(AgentConfig):
   (optax.flatten) instead of leaf by leaf: the same update rule in a few large kernels instead
   of a few per layer (issue 18's launch-bound update). Inside a loop of updates the parameters
   stay vectors too (Agent.loop_form, losses.make_packed), so that the optimiser's step and the
-  Polyak average are one pass per network and the ravel is paid once per loop. Without a clip
+  Polyak average are one pass per network and the parameters' ravel is paid once per loop (each
+  update still gathers its gradient vector from the layers' pieces). Without a clip
   the steps are the same to float rounding; with one, the global norm sums in another order, so
   long runs drift apart by rounding. False = per leaf, as optax and brax do."""
   update_order: str = dataclasses.field(default="sb3", metadata={"choices": UPDATE_ORDERS})

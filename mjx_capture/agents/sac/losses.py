@@ -66,9 +66,13 @@ def _adam(lr, max_grad_norm: float, flat: bool):
   return optax.flatten(opt) if flat else opt
 
 
-def make_optimizers(cfg: SACConfig):
-  return (_adam(learning_rate(cfg, cfg.actor_lr), cfg.max_grad_norm, cfg.flat_optimizer),
-          _adam(learning_rate(cfg, cfg.critic_lr), cfg.max_grad_norm, cfg.flat_optimizer),
+def make_optimizers(cfg: SACConfig, flat: bool | None = None):
+  """The actor's, critics' and temperature's optimisers; `flat` (default cfg.flat_optimizer):
+  the first two through optax.flatten, on the parameter trees. make_packed's vectors take them
+  with flat False: the same Adam, on vectors already."""
+  flat = cfg.flat_optimizer if flat is None else flat
+  return (_adam(learning_rate(cfg, cfg.actor_lr), cfg.max_grad_norm, flat),
+          _adam(learning_rate(cfg, cfg.critic_lr), cfg.max_grad_norm, flat),
           optax.adam(learning_rate(cfg, cfg.alpha_lr)))
 
 
@@ -169,12 +173,12 @@ def make_packed(cfg: SACConfig, nets: Networks) -> tuple[Callable, Callable, Cal
   is (optax.flatten's); packed_update steps that form with the update rule of make_update, so
   that Adam, its step and the Polyak average are one elementwise pass per network instead of a
   few per layer, and the vectors are raveled once per loop rather than in every update (what
-  optax.flatten alone does); unpack(packed) is the state again."""
+  optax.flatten alone does; each update still gathers its gradient vector from the layers'
+  pieces); unpack(packed) is the state again."""
+  if not cfg.flat_optimizer:  # the packed form steps vectors: its optimiser state must be one
+    raise ValueError("make_packed is flat_optimizer's loop form: its optimiser state is over one vector")
   shapes = jax.eval_shape(lambda: init(cfg, nets, jax.random.PRNGKey(0)))
   actor, critic = FlatLayout.of(shapes.actor_params), FlatLayout.of(shapes.critic_params)
-  inner = (_adam(learning_rate(cfg, cfg.actor_lr), cfg.max_grad_norm, flat=False),
-           _adam(learning_rate(cfg, cfg.critic_lr), cfg.max_grad_norm, flat=False),
-           optax.adam(learning_rate(cfg, cfg.alpha_lr)))
 
   def convert(state: SACState, a, c) -> SACState:
     ema = None if state.ema_actor_params is None else a(state.ema_actor_params)
@@ -182,14 +186,12 @@ def make_packed(cfg: SACConfig, nets: Networks) -> tuple[Callable, Callable, Cal
                          target_critic_params=c(state.target_critic_params), ema_actor_params=ema)
 
   def pack(state: SACState) -> SACState:
-    if not cfg.flat_optimizer:
-      raise ValueError("make_packed is flat_optimizer's form: its optimiser state is over one vector")
     return convert(state, actor.ravel, critic.ravel)
 
   def unpack(packed: SACState) -> SACState:
     return convert(packed, actor.unravel, critic.unravel)
 
-  return pack, _make_step(cfg, nets, actor.unravel, critic.unravel, *inner), unpack
+  return pack, _make_step(cfg, nets, actor.unravel, critic.unravel, *make_optimizers(cfg, flat=False)), unpack
 
 
 def _make_step(cfg: SACConfig, nets: Networks, actor_tree: Callable, critic_tree: Callable,

@@ -79,8 +79,9 @@ class LayerNorm(nn.Module):
 class Dense(nn.Module):
   """flax.linen.Dense at its defaults (a LeCun-normal kernel and a zero bias under the same names,
   the same product and sum in the forward pass); only the bias' gradient differs: summed over
-  the batch by sum_rows. That column sum over the minibatch is the same narrow reduction as
-  LayerNorm's (one per hidden layer of every network, each backward pass)."""
+  the batch by sum_rows, in every network whatever its config (where the rows are whole blocks:
+  sum_rows). That column sum over the minibatch is the same narrow reduction as LayerNorm's (one
+  per layer of every network, each backward pass)."""
 
   features: int
 
