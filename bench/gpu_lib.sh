@@ -26,6 +26,19 @@ run() {
 # own code first on the path (an old_tree/ carried beside the working tree, or a patched copy),
 # for `run SECONDS "${IN[@]}" python3 ...` (timeout, in run, needs a program, hence env).
 at() { local t=$1; shift; IN=(env -C "$t" PYTHONPATH="/tmp/site:$t" "$@"); }
+# Profiles (bench/update_rate.py --profile_dir "$PROF"): PROF_XLA (an ENV=VALUE for `at`) and
+# PROF_ENV (a prefix for `run`) keep CUDA graphs while profiling, so that the traced call is the
+# timed one; keep_traces [FIND_TESTS...] packs the traces' trace.json.gz files (those `find`
+# also selects, e.g. -path '*_b1024/*') into $OUT/traces.tar.gz when the script ends, also early
+# (an EXIT trap, as ship_aside's: a script uses one of the two).
+PROF=/tmp/traces
+PROF_XLA="XLA_FLAGS=$BASE_XLA --xla_enable_command_buffers_during_profiling=true"
+PROF_ENV=(env "$PROF_XLA")
+pack_traces() {
+  [[ -d $PROF ]] && (cd "$PROF" && find . "${TRACE_FIND[@]}" -name '*.trace.json.gz' -print0 \
+                     | tar -czf "$OUT/traces.tar.gz" --null -T -)
+}
+keep_traces() { TRACE_FIND=("$@"); trap pack_traces EXIT; }
 # warm_up: the card's name and memory into the log, then imports and one GPU op in a process of
 # their own, so that no timed step is the fresh machine's first process.
 warm_up() {

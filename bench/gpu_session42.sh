@@ -21,10 +21,7 @@ warm_up
 TF32='--agent_set=network_precision="default"'
 BRAX='--agent_set=update_order="brax"'
 UR=(python3 bench/update_rate.py --out "$CSV" --batch_sizes 1024 "$TF32")
-PROF=/tmp/traces
-PROF_ENV=(env XLA_FLAGS="$BASE_XLA --xla_enable_command_buffers_during_profiling=true")
-pack() { [[ -d $PROF ]] && (cd "$PROF" && find . -name '*.trace.json.gz' -print0 | tar -czf "$OUT/traces.tar.gz" --null -T -); }
-trap pack EXIT
+keep_traces
 run 25 "${UR[@]}" --layer_norm --updates 16 --repeats 50 --tag tf32_sb3_u16
 run 25 "${UR[@]}" --layer_norm --updates 16 --repeats 50 "$BRAX" --tag tf32_brax_u16
 run 30 "${PROF_ENV[@]}" "${UR[@]}" --layer_norm --updates 256 --repeats 5 --profile_dir "$PROF" --tag tf32_sb3_prof

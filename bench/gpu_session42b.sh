@@ -20,10 +20,7 @@ NEW=$PWD OLD=$PWD/old_tree B128=/tmp/tree128
 mkdir -p $B128 && cp -r mjx_capture bench models $B128/
 sed -i 's/^SUM_ROWS_BLOCK = 32$/SUM_ROWS_BLOCK = 128/' $B128/mjx_capture/agents/sac/networks.py
 grep -q '^SUM_ROWS_BLOCK = 128$' $B128/mjx_capture/agents/sac/networks.py || { echo "no 128-row copy" | tee -a "$LOG"; exit 2; }
-PROF=/tmp/traces
-pack() { [[ -d $PROF ]] && (cd "$PROF" && find . -name '*.trace.json.gz' -print0 | tar -czf "$OUT/traces.tar.gz" --null -T -); }
-trap pack EXIT
-PROF_XLA="XLA_FLAGS=$BASE_XLA --xla_enable_command_buffers_during_profiling=true"
+keep_traces
 UR=(python3 bench/update_rate.py --out "$CSV" --batch_sizes 1024,4096 --layer_norm --updates 256 --repeats 5
     --profile_dir "$PROF" '--agent_set=network_precision="default"')
 BRAX='--agent_set=update_order="brax"'

@@ -17,10 +17,7 @@ export XLA_PYTHON_CLIENT_PREALLOCATE=false
 source bench/gpu_lib.sh
 warm_up
 TF32='--agent_set=network_precision="default"'
-PROF=/tmp/traces
-PROF_ENV=(env XLA_FLAGS="$BASE_XLA --xla_enable_command_buffers_during_profiling=true")
-pack() { [[ -d $PROF ]] && (cd "$PROF" && find . -name '*.trace.json.gz' -print0 | tar -czf "$OUT/traces.tar.gz" --null -T -); }
-trap pack EXIT
+keep_traces
 UR=(python3 bench/update_rate.py --out "$CSV" --batch_sizes 1024,4096 --layer_norm --updates 256 --repeats 5
     --profile_dir "$PROF" "$TF32")
 for v in sb3:false sb3:true brax:true brax:false; do

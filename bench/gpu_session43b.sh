@@ -17,10 +17,7 @@ source bench/gpu_lib.sh
 [[ -d old_tree/mjx_capture ]] || { echo "old_tree/ missing (see the header)" | tee -a "$LOG"; exit 2; }
 warm_up
 NEW=$PWD OLD=$PWD/old_tree
-PROF=/tmp/traces PROF_XLA="XLA_FLAGS=$BASE_XLA --xla_enable_command_buffers_during_profiling=true"
-pack() { [[ -d $PROF ]] && (cd "$PROF" && find . -path '*_b1024/*' -name '*.trace.json.gz' -print0 \
-                            | tar -czf "$OUT/traces.tar.gz" --null -T -); }
-trap pack EXIT
+keep_traces -path '*_b1024/*'
 UR=(python3 bench/update_rate.py --out "$CSV" --batch_sizes 1024,4096 --layer_norm --updates 256 --repeats 5
     '--agent_set=network_precision="default"')
 at "$OLD" "$PROF_XLA"; run 40 "${IN[@]}" "${UR[@]}" --profile_dir "$PROF" --tag dense_old_p1

@@ -18,10 +18,7 @@ cd "$(dirname "$0")/.."
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 source bench/gpu_lib.sh
 warm_up
-PROF=/tmp/traces PROF_ENV=(env XLA_FLAGS="$BASE_XLA --xla_enable_command_buffers_during_profiling=true")
-pack() { [[ -d $PROF ]] && (cd "$PROF" && find . -path '*_b1024/*' -name '*.trace.json.gz' -print0 \
-                            | tar -czf "$OUT/traces.tar.gz" --null -T -); }
-trap pack EXIT
+keep_traces -path '*_b1024/*'
 UR=(python3 bench/update_rate.py --out "$CSV" --batch_sizes 1024,4096 --layer_norm --updates 256 --repeats 5
     '--agent_set=network_precision="default"')
 run 55 "${PROF_ENV[@]}" "${UR[@]}" --profile_dir "$PROF" --agent_set=flat_optimizer=false --tag flatloop_leaf_p1
