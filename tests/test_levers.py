@@ -281,9 +281,10 @@ def test_nstep_trains_through_the_trainer(atoms):
 
 def test_network_precision_reaches_every_network_product_and_only_those():
   """SACConfig.network_precision: the update's, the policy's and the exported policy's matrix
-  products carry it; "" leaves them at the process default (whatever a plain product gets here)."""
+  products carry it ("bf16" as jax's dot algorithm BF16_BF16_F32); "" leaves them at the process
+  default (whatever a plain product gets here)."""
   plain = jax.make_jaxpr(lambda a: a @ a)(jnp.ones((2, 2))).jaxpr.eqns[0].params["precision"]
-  for setting, want in (("highest", "HIGHEST"), ("default", "DEFAULT"), ("", None)):
+  for setting, want in (("highest", "HIGHEST"), ("default", "DEFAULT"), ("bf16", "BF16_BF16_F32"), ("", None)):
     cfg = SACConfig(actor_hidden=(8,), critic_hidden=(8,), batch_size=16, buffer_size=16, network_precision=setting)
     agent = agents.make(cfg, 5, 6)
     state = agent.init(jax.random.PRNGKey(0))

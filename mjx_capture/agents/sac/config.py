@@ -8,8 +8,9 @@ from typing import ClassVar
 from mjx_capture.agents.config import AgentConfig
 from mjx_capture.validation import check
 
-NETWORK_PRECISIONS = ("", "default", "high", "highest")
-"""SACConfig.network_precision's values: "" (the process default) or a jax matmul precision."""
+NETWORK_PRECISIONS = ("", "default", "high", "highest", "bf16")
+"""SACConfig.network_precision's values: "" (the process default), a jax matmul precision, or
+"bf16" (jax's dot algorithm BF16_BF16_F32: bfloat16 operands, float32 sums)."""
 UPDATE_ORDERS = ("sb3", "brax")
 """SACConfig.update_order's values."""
 
@@ -53,7 +54,10 @@ class SACConfig(AgentConfig):
   """Matrix-product precision of the actor and critics (their updates and actions): "" = the
   process default (JAX_DEFAULT_MATMUL_PRECISION, which our GPU runs set to highest for MJX's
   contact maths); "default" lets the GPU use TF32 in the networks alone (H200: 5,738 vs 4,015
-  updates/s at batch 1024, bench/RESULTS.md) while the physics keeps the process's precision."""
+  updates/s at batch 1024, bench/RESULTS.md) while the physics keeps the process's precision;
+  "bf16" multiplies bfloat16-rounded operands with float32 sums (parameters, optimiser and
+  activations stay float32) on a GPU's tensor cores. XLA's CPU backend ignores that algorithm
+  and multiplies in float32, so "bf16" changes nothing there."""
   flat_optimizer: bool = False
   """Adam (and the gradient clip) run on each network's parameters raveled into one vector
   (optax.flatten) instead of leaf by leaf: the same update rule in a few large kernels instead

@@ -154,9 +154,14 @@ def precision(cfg: SACConfig):
   return precision_context(cfg.network_precision)
 
 
+_DOT_ALGORITHMS = {"bf16": "BF16_BF16_F32"}
+"""network_precision values that name one of jax's dot algorithms (jax.lax.DotAlgorithmPreset)."""
+
+
 def precision_context(name: str):
-  """jax.default_matmul_precision(name), or no change for "" (the process default)."""
-  return jax.default_matmul_precision(name) if name else contextlib.nullcontext()
+  """jax.default_matmul_precision(name) (a dot algorithm for "bf16"), or no change for "" (the
+  process default)."""
+  return jax.default_matmul_precision(_DOT_ALGORITHMS.get(name, name)) if name else contextlib.nullcontext()
 
 
 def make_update(cfg: SACConfig, nets: Networks) -> Callable:
