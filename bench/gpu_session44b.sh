@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Issue 18, session 44: does learning keep with bfloat16 products (network_precision="bf16",
+# +4.6% learner updates/s and +3.3% trainer steps/s at batch 1024 in gpu_session44.sh)? XLA's CPU
+# backend ignores the dot algorithm, so only a GPU can check it. gpu_horizon (TF32 networks) and
+# the same with bf16, tactile, 3 seeds vmapped in one program each, the same 3M env steps per
+# seed, 1000 held-out episodes per seed; one arm after the other.
+#   carry: [".whl"];  command: BUDGET=560 bash bench/gpu_session44b.sh
+# Comes back: $OUT/log.txt, $OUT/results.csv, $OUT/runs/*/final.json, train.csv, eval.csv.
+set -uo pipefail
+cd "$(dirname "$0")/.."
+export XLA_PYTHON_CLIENT_PREALLOCATE=false
+source bench/gpu_lib.sh
+warm_up
+TS=(python3 bench/train_seeds.py --preset=gpu_horizon --tactile=true --seeds=3 --total_steps=3000000
+    --eval_every=1000000 --final_episodes=1000 --time_limit_s=250 --results "$CSV")
+run 260 "${TS[@]}" --out=/tmp/runs/tf32 --tag=_tf32_3M
+run 260 "${TS[@]}" '--agent_set=network_precision="bf16"' --out=/tmp/runs/bf16 --tag=_bf16_3M
+for r in tf32 bf16; do
+  mkdir -p "$OUT/runs/$r" && cp /tmp/runs/$r/{final.json,train.csv,eval.csv} "$OUT/runs/$r/" 2>/dev/null
+done
+echo "done at $(( $(date +%s) - T0 )) s" | tee -a "$LOG"
