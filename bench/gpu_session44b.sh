@@ -5,16 +5,20 @@
 # the same with bf16, tactile, 3 seeds vmapped in one program each, the same 3M env steps per
 # seed, 1000 held-out episodes per seed; one arm after the other.
 #   carry: [".whl"];  command: BUDGET=560 bash bench/gpu_session44b.sh
+# At 3M steps both arms were still climbing (seeds 0.02-0.96), so a second call trained seeds 10-12
+# to 6M steps:  STEPS=6000000 SEED=10 TAG=6M LIMIT=245 BUDGET=545 bash bench/gpu_session44b.sh
 # Comes back: $OUT/log.txt, $OUT/results.csv, $OUT/runs/*/final.json, train.csv, eval.csv.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 source bench/gpu_lib.sh
 warm_up
-TS=(python3 bench/train_seeds.py --preset=gpu_horizon --tactile=true --seeds=3 --total_steps=3000000
-    --eval_every=1000000 --final_episodes=1000 --time_limit_s=250 --results "$CSV")
-run 260 "${TS[@]}" --out=/tmp/runs/tf32 --tag=_tf32_3M
-run 260 "${TS[@]}" '--agent_set=network_precision="bf16"' --out=/tmp/runs/bf16 --tag=_bf16_3M
+STEPS=${STEPS:-3000000} SEED=${SEED:-0} TAG=${TAG:-3M} LIMIT=${LIMIT:-250}
+TS=(python3 bench/train_seeds.py --preset=gpu_horizon --tactile=true --seeds=3 --seed="$SEED" --total_steps="$STEPS"
+    --eval_every=1000000 --final_episodes=1000 --time_limit_s="$LIMIT" --results "$CSV")
+rm -rf /tmp/runs
+run $(( LIMIT + 10 )) "${TS[@]}" --out=/tmp/runs/tf32 --tag="_tf32_$TAG"
+run $(( LIMIT + 10 )) "${TS[@]}" '--agent_set=network_precision="bf16"' --out=/tmp/runs/bf16 --tag="_bf16_$TAG"
 for r in tf32 bf16; do
   mkdir -p "$OUT/runs/$r" && cp /tmp/runs/$r/{final.json,train.csv,eval.csv} "$OUT/runs/$r/" 2>/dev/null
 done
