@@ -66,7 +66,9 @@ class SACConfig(AgentConfig):
   Polyak average are one pass per network and the parameters' ravel is paid once per loop (each
   update still gathers its gradient vector from the layers' pieces). Without a clip
   the steps are the same to float rounding; with one, the global norm sums in another order, so
-  long runs drift apart by rounding. False = per leaf, as optax and brax do."""
+  long runs drift apart by rounding. False = per leaf, as optax and brax do; on an H100 the loop
+  form was 2% slower in the learner and 3% in the trainer (bench/RESULTS.md, session 44): the
+  gradient's gather into a vector costs what the fused steps save."""
   update_order: str = dataclasses.field(default="sb3", metadata={"choices": UPDATE_ORDERS})
   """Which critics the actor's step of an update is taken on. "sb3" (SB3, the reference's
   library): the critics' step first, then the actor's on the stepped critics. "brax" (brax's
