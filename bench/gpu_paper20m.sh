@@ -6,7 +6,8 @@
 # carries or brings back (64 MiB), so the run folder (runs/, git-ignored, kept between calls on
 # a warm machine) cannot outlive the machine. At about 16k env steps/s (H100) an arm needs about
 # 21 min of training: three calls of this script, one straight after the other (a machine left idle
-# 30 s is given back, with the run on it). TF32 networks (network_precision=default; the algorithm
+# 30 s is given back, with the run on it). Each call trains about 575 - 60 (start, compile) - 90
+# (ending) s: 7M steps at 16k steps/s, so three calls are just enough, if TF32 brings the rate up. TF32 networks (network_precision=default; the algorithm
 # is the paper's: TF32 changes the products' rounding, not the update rule) unless PRECISION is set.
 #   carry: [".whl"];  command: TACTILE=true BUDGET=575 bash bench/gpu_paper20m.sh   (then again)
 # Each call: train.py under a wall-clock limit of what the call has left, minus the time its
@@ -17,7 +18,7 @@ set -uo pipefail
 cd "$(dirname "$0")/.."
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 source bench/gpu_lib.sh
-TACTILE=${TACTILE:-true} PRECISION=${PRECISION:-default} ENDING_S=${ENDING_S:-60}
+TACTILE=${TACTILE:-true} PRECISION=${PRECISION:-default} ENDING_S=${ENDING_S:-90}
 DIR=runs/paper20m_tactile_$TACTILE
 ARGS=(--preset=paper --tactile="$TACTILE" --num_envs=512 --total_steps=20000000 --heldout_episodes=1000
       --network_precision="$PRECISION" --logdir="$DIR")
