@@ -12,7 +12,7 @@
 #   2. the trainer (gpu_horizon, 256 envs: TF32 networks, per-leaf Adam): leaf, flat, bf16.
 # The needs are session 43's timings (a learner run 45-50 s, a trainer run about 65 s). The
 # paper preset's learner pair planned in session 43 did not fit beside bf16 (a call is 600 s).
-#   carry: [".whl"];  command: BUDGET=585 bash bench/gpu_session44.sh
+#   carry: [".whl"];  command: BUDGET=575 bash bench/gpu_session44.sh
 # Comes back: $OUT/log.txt, $OUT/results.csv, $OUT/traces.tar.gz (batch 1024's traces).
 set -uo pipefail
 cd "$(dirname "$0")/.."

@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # Issue 18, session 44: does learning keep with bfloat16 products (network_precision="bf16",
-# +4.6% learner updates/s and +3.3% trainer steps/s at batch 1024 in gpu_session44.sh)? XLA's CPU
+# +4.8% learner updates/s and +3.3% trainer steps/s at batch 1024 in gpu_session44.sh)? XLA's CPU
 # backend ignores the dot algorithm, so only a GPU can check it. gpu_horizon (TF32 networks) and
 # the same with bf16, tactile, 3 seeds vmapped in one program each, the same 3M env steps per
 # seed, 1000 held-out episodes per seed; one arm after the other.
-#   carry: [".whl"];  command: BUDGET=560 bash bench/gpu_session44b.sh
+#   carry: [".whl"];  command: BUDGET=565 bash bench/gpu_session44b.sh
 # At 3M steps both arms were still climbing (seeds 0.02-0.96), so a second call trained seeds 10-12
 # to 6M steps:  STEPS=6000000 SEED=10 TAG=6M LIMIT=245 BUDGET=545 bash bench/gpu_session44b.sh
 # Comes back: $OUT/log.txt, $OUT/results.csv, $OUT/runs/*/final.json, train.csv, eval.csv.

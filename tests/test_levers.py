@@ -284,7 +284,8 @@ def test_network_precision_reaches_every_network_product_and_only_those():
   products carry it ("bf16" as jax's dot algorithm BF16_BF16_F32); "" leaves them at the process
   default (whatever a plain product gets here)."""
   plain = jax.make_jaxpr(lambda a: a @ a)(jnp.ones((2, 2))).jaxpr.eqns[0].params["precision"]
-  for setting, want in (("highest", "HIGHEST"), ("default", "DEFAULT"), ("bf16", "BF16_BF16_F32"), ("", None)):
+  for setting, want in (("highest", "HIGHEST"), ("default", "DEFAULT"), ("bf16", "BF16_BF16_F32"),
+                        ("", None)):
     cfg = SACConfig(actor_hidden=(8,), critic_hidden=(8,), batch_size=16, buffer_size=16, network_precision=setting)
     agent = agents.make(cfg, 5, 6)
     state = agent.init(jax.random.PRNGKey(0))
@@ -299,7 +300,7 @@ def test_network_precision_reaches_every_network_product_and_only_those():
       if want is None:
         assert got == {str(plain)}, got
       else:
-        assert all(want in g for g in got), got
+        assert all(g == want if setting == "bf16" else want in g for g in got), got
 
 
 def _all_eqns(jaxpr):

@@ -56,7 +56,8 @@ class SACConfig(AgentConfig):
   contact maths); "default" lets the GPU use TF32 in the networks alone (H200: 5,738 vs 4,015
   updates/s at batch 1024, bench/RESULTS.md) while the physics keeps the process's precision;
   "bf16" multiplies bfloat16-rounded operands with float32 sums (parameters, optimiser and
-  activations stay float32) on a GPU's tensor cores. XLA's CPU backend ignores that algorithm
+  activations stay float32) on a GPU's tensor cores. Every product traced in the update takes
+  the precision, a C51 critic's projection of its target included. XLA's CPU backend ignores that algorithm
   and multiplies in float32, so "bf16" changes nothing there."""
   flat_optimizer: bool = False
   """Adam (and the gradient clip) run on each network's parameters raveled into one vector
