@@ -303,6 +303,26 @@ def test_network_precision_reaches_every_network_product_and_only_those():
         assert all(g == want if setting == "bf16" else want in g for g in got), got
 
 
+def test_bf16_on_a_cpu_is_named_as_float32_in_a_run_note():
+  """XLA's CPU backend ignores bf16's dot algorithm (a product under it equals float32's, not
+  bfloat16's): the agent says so in the notes a run prints at its start; on a GPU, and for the
+  matrix precisions a CPU does honour, it says nothing."""
+  from mjx_capture.agents.sac import losses
+
+  x = jax.random.normal(jax.random.PRNGKey(0), (64, 32))
+  k = jax.random.normal(jax.random.PRNGKey(1), (32, 16))
+  exact = np.asarray(x, np.float64) @ np.asarray(k, np.float64)
+  with losses.precision_context("bf16"):
+    got = np.asarray(jax.jit(jnp.matmul)(x, k))
+  rounded = np.asarray(x.astype(jnp.bfloat16), np.float64) @ np.asarray(k.astype(jnp.bfloat16), np.float64)
+  assert np.abs(got - exact).max() < 1e-4 < np.abs(rounded - exact).max()  # float32 here, not bfloat16
+  notes = agents.make(SACConfig(actor_hidden=(8,), critic_hidden=(8,), network_precision="bf16"), 5, 6).notes
+  assert jax.default_backend() == "cpu" and len(notes) == 1
+  assert "network_precision=bf16" in notes[0] and "float32" in notes[0]
+  assert agents.make(SACConfig(actor_hidden=(8,), critic_hidden=(8,), network_precision="default"), 5, 6).notes == ()
+  assert losses.precision_notes("bf16", "gpu") == () and losses.precision_notes("highest", "cpu") == ()
+
+
 def _all_eqns(jaxpr):
   for e in jaxpr.eqns:
     yield e

@@ -36,3 +36,6 @@ class Agent:
   """behaviour_params(state) -> the parameters `explore` acts with while training, where they
   differ from policy_params (e.g. an averaged actor is evaluated, the current one explores);
   None = policy_params."""
+  notes: tuple[str, ...] = ()
+  """One-line notes a run prints at its start: what the user asked of this agent that this
+  machine will not do (e.g. SAC's bfloat16 products on a CPU)."""

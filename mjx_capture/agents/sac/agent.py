@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from mjx_capture.agents.base import Agent
@@ -23,6 +24,7 @@ def make_agent(cfg: SACConfig, obs_size: int, action_size: int) -> Agent:
       loop_form=losses.make_packed(cfg, nets) if cfg.flat_optimizer else None,
       policy_meta={"agent": cfg.name, "action_size": action_size, "actor_hidden": list(cfg.actor_hidden),
                    "network_precision": cfg.network_precision},
+      notes=losses.precision_notes(cfg.network_precision, jax.default_backend()),
   )
 
 

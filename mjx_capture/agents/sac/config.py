@@ -58,7 +58,7 @@ class SACConfig(AgentConfig):
   "bf16" multiplies bfloat16-rounded operands with float32 sums (parameters, optimiser and
   activations stay float32) on a GPU's tensor cores. Every product traced in the update takes
   the precision, a C51 critic's projection of its target included. XLA's CPU backend ignores that algorithm
-  and multiplies in float32, so "bf16" changes nothing there."""
+  and multiplies in float32, so "bf16" changes nothing there (a run says so at its start)."""
   flat_optimizer: bool = False
   """Adam (and the gradient clip) run on each network's parameters raveled into one vector
   (optax.flatten) instead of leaf by leaf: the same update rule in a few large kernels instead

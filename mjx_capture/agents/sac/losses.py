@@ -164,6 +164,15 @@ def precision_context(name: str):
   return jax.default_matmul_precision(_DOT_ALGORITHMS.get(name, name)) if name else contextlib.nullcontext()
 
 
+def precision_notes(name: str, backend: str) -> tuple[str, ...]:
+  """What a run on `backend` should say of network_precision `name`: XLA's CPU backend ignores a
+  dot algorithm and multiplies in float32, so "bf16" there trains as the process default."""
+  if name in _DOT_ALGORITHMS and backend == "cpu":
+    return (f"network_precision={name}: XLA's CPU backend ignores its dot algorithm "
+            f"({_DOT_ALGORITHMS[name]}) and multiplies in float32",)
+  return ()
+
+
 def make_update(cfg: SACConfig, nets: Networks) -> Callable:
   """update(state, batch, key) -> (state, metrics): one critic, actor, temperature and target
   step (SB3's order: critics on the current temperature, then actor, then temperature; with
