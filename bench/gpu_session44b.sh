@@ -7,7 +7,9 @@
 #   carry: [".whl"];  command: BUDGET=565 bash bench/gpu_session44b.sh
 # At 3M steps both arms were still climbing (seeds 0.02-0.96), so a second call trained seeds 10-12
 # to 6M steps:  STEPS=6000000 SEED=10 TAG=6M LIMIT=245 BUDGET=545 bash bench/gpu_session44b.sh
-# Comes back: $OUT/log.txt, $OUT/results.csv, $OUT/runs/*/final.json, train.csv, eval.csv.
+# Comes back: $OUT/log.txt, $OUT/results.csv, $OUT/runs/*/config.json, final.json, train.csv,
+# eval.csv (config.json too, so that a folder is a run folder for docs/plot_seeds.py and the
+# ablation notebook; session 44's two calls ran before it was copied).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
@@ -20,6 +22,6 @@ rm -rf /tmp/runs
 run $(( LIMIT + 10 )) "${TS[@]}" --out=/tmp/runs/tf32 --tag="_tf32_$TAG"
 run $(( LIMIT + 10 )) "${TS[@]}" '--agent_set=network_precision="bf16"' --out=/tmp/runs/bf16 --tag="_bf16_$TAG"
 for r in tf32 bf16; do
-  mkdir -p "$OUT/runs/$r" && cp /tmp/runs/$r/{final.json,train.csv,eval.csv} "$OUT/runs/$r/" 2>/dev/null
+  mkdir -p "$OUT/runs/$r" && cp /tmp/runs/$r/{config.json,final.json,train.csv,eval.csv} "$OUT/runs/$r/" 2>/dev/null
 done
 echo "done at $(( $(date +%s) - T0 )) s" | tee -a "$LOG"
