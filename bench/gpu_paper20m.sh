@@ -17,6 +17,7 @@
 #   carry: [".whl"];  command: TACTILE=true BUDGET=570 bash bench/gpu_paper20m.sh   (then again)
 # Session 45 ran it so on one H100: BUDGET=570, 585, 230 trained the tactile arm to 20.07M steps
 # (22.4k env steps/s with TF32 networks), then TACTILE=false BUDGET=555 one call to 8.81M.
+# Session 46: TACTILE=true EXTRA="--obs_norm=true" TAG=obsnorm, BUDGET=490, 490, 560 to 20.07M steps.
 # train.py's --time_limit_s is the run's whole wall-clock (a resume counts the time its checkpoint
 # recorded, checkpoints/best.json's wall_s), so each call gives the time before plus what this
 # call has left, less ENDING_S for the ending (periodic evaluation, 1000 held-out episodes of the

@@ -132,7 +132,8 @@ def pool_runs(folders: list[str], metric: str | None = None) -> dict:
 def label(run: dict) -> str:
   tactile = run["cfg"]["run"]["env"]["tactile"]
   agent = ("blind (40-D, touch held at 0)" if run["blind"] else "tactile (40-D)") if tactile else "no tactile (39-D)"
-  return f"{agent}, {run['seeds']} seeds"
+  n = run["seeds"]
+  return f"{agent}, {n} seed{'s' if n != 1 else ''}"
 
 
 def main(argv: list[str] | None = None):

@@ -442,6 +442,18 @@ class RunConfig:
     check(k == 1 or self.agent.replay_pinned == 0 or ring // g > k * (n // g),
           f"buffer_size - replay_pinned ({ring}) must hold more than n_step ({k}) iterations")
 
+  def notes(self) -> tuple[str, ...]:
+    """One-line notes a run prints at its start: settings that are valid but known to go badly.
+    The raw touch force (in N, thousands in contact) into networks whose other inputs are O(1):
+    on one H100 the `paper` preset's tactile critic exploded five times in 20M steps without
+    observation normalisation and never with it (docs/results.md, sessions 45-46)."""
+    touch_seen = self.env.tactile and self.train.blind_touch_seeds < self.train.seeds
+    if touch_seen and not self.agent.obs_norm:
+      return ("note: the touch force reaches the networks raw, in N (--obs_norm=false); at 20M steps "
+              "this made the paper preset's tactile critic diverge and --obs_norm=true kept it "
+              "stable (docs/results.md)",)
+    return ()
+
   def to_dict(self) -> dict:
     """JSON-able; the agent section carries its agent's `name` first."""
     d = dataclasses.asdict(self)
@@ -485,7 +497,11 @@ _GPU_HORIZON_AGENT: dict[str, Any] = {**_GPU["agent"], "gamma": 0.995, "n_step":
 
 # Named presets. Each documents where its numbers come from.
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
-    # Paper Table I, SB3 defaults for what the table omits.
+    # Paper Table I, SB3 defaults for what the table omits. Its observation is the paper's, raw
+    # (the paper's code normalises nothing), so the tactile arm feeds its networks the summed force
+    # in N, thousands in contact: on one H100 at 20M steps (docs/results.md, sessions 45-46) the
+    # tactile critic's loss exploded five times to 7e4-3e7 and the last policy captured nothing;
+    # with `--obs_norm=true` the same run's loss stayed <= 7.2 (last policy 0.87, best 0.966).
     "paper": {"agent": {"name": "sac"}, "train": {}},
     # Wall-clock on one GPU (FastSAC / FastTD3 recipe: large batch, LayerNorm critics, observation
     # normalisation, many parallel envs, a higher UTD per wall-second). Tuned in bench/RESULTS.md.

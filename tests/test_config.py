@@ -195,3 +195,15 @@ def test_choice_fields_are_all_found():
   # named here so that a field whose metadata lost its choices is noticed.
   names = sorted(f.name for _, f in _choice_fields())
   assert names == ["distance_from", "network_precision", "obs_mode", "select_on", "update_order", "warmup"]
+
+
+def test_a_run_seeing_raw_touch_is_told_so_and_no_other():
+  """RunConfig.notes: the `paper` preset's tactile run feeds the networks the raw force (session
+  45's diverging critic); normalised, without touch, or with every seed blind, nothing is said."""
+  (note,) = preset("paper", env={"tactile": True}).notes()
+  assert "--obs_norm=true" in note and "\n" not in note
+  assert preset("paper", env={"tactile": False}).notes() == ()
+  assert preset("paper", env={"tactile": True}, agent={"obs_norm": True}).notes() == ()
+  assert preset("paper", env={"tactile": True}, train={"seeds": 2, "blind_touch_seeds": 2}).notes() == ()
+  assert len(preset("paper", env={"tactile": True}, train={"seeds": 2, "blind_touch_seeds": 1}).notes()) == 1
+  assert all(preset(name, env={"tactile": True}).notes() == () for name in PRESETS if name != "paper")

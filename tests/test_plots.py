@@ -36,6 +36,7 @@ def test_pooled_seeds_band_their_kth_evaluations_and_stop_at_the_shortest(tmp_pa
   _run(b, [100, 200, 300, 403, 600], [(200, 0.7), (403, 0.8), (600, 0.6)], 2.0)
   run = plot_seeds.pool_runs([a, b])
   assert run["seeds"] == 2 and not run["blind"]
+  assert plot_seeds.label(run) == "tactile (40-D), 2 seeds"
   np.testing.assert_allclose(run["eval"], [[0.5, 0.9], [0.7, 0.8]])  # b's 600 dropped
   np.testing.assert_allclose(run["eval_steps"], [200, 401.5])
   np.testing.assert_allclose(run["eval_wall"], [(200 + 400) / 2, (400 + 806) / 2])
@@ -55,6 +56,7 @@ def test_a_one_seed_run_keeps_its_evaluation_chunks(tmp_path):
   a = str(tmp_path / "a")
   _run(a, [100, 200, 300], [(300, 0.75)], 1.0)
   (run,) = plot_seeds.load_runs(a)
+  assert plot_seeds.label(run) == "tactile (40-D), 1 seed"
   np.testing.assert_allclose(run["eval"], [[0.75]])
   np.testing.assert_allclose(run["eval_steps"], [300])
 

@@ -58,7 +58,8 @@ class AgentConfig:
   whole iterations of num_envs) it keeps the demonstrations of warmup="scripted" without a buffer
   as long as the run. Split among replay_groups like the buffer, so a multiple of them."""
   obs_norm: bool = False
-  """Normalise observations by running mean/std (not in the paper)."""
+  """Normalise observations by running mean/std (not in the paper). Without it a tactile agent
+  sees the summed touch force raw, in N (RunConfig.notes says what that did at 20M steps)."""
   replay_groups: int = 1
   """The replay buffer is split by environment into this many equal groups (env j belongs to
   group j * groups // num_envs), each a ring of buffer_size / groups transitions, and every update

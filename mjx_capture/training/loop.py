@@ -141,7 +141,7 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
   startup.mark("init")
   if trainer.memory_warning:
     prog.note(trainer.memory_warning)
-  for note in trainer.agent.notes:
+  for note in (*cfg.notes(), *trainer.agent.notes):
     prog.note(note)
   exclude = () if tc.checkpoint_buffer else ("buffer",)
   best = Selection(tc.select_on, seeds)
