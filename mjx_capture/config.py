@@ -335,7 +335,9 @@ class TrainConfig:
   num_envs: int = 512
   """Environments stepped in parallel (one transition each per iteration)."""
   total_steps: int = 20_000_000
-  """Environment transitions to collect (paper: 40,000 episodes x 500 steps = 20M)."""
+  """Environment transitions to collect (paper: 40,000 episodes x 500 steps = 20M). A run trains
+  whole chunks (num_envs x iters_per_chunk transitions each), so it stops at the first chunk's end
+  at or past this."""
   seed: int = 0
   """Random seed of training (evaluation draws its episodes from a disjoint key stream)."""
   iters_per_chunk: int = 200
