@@ -121,8 +121,8 @@ def env_rollout(env, n, steps, mesh=None):
 
 
 def time_chunks(trainer, ts, chunks):
-  """(compile s, median s per chunk, median gradient updates per chunk) of trainer.train_chunk
-  from state `ts`: compiled ahead of time, one warm-up chunk, then `chunks` timed chunks, all
+  """(compile s, median s per chunk, median gradient updates per chunk, per seed) of
+  trainer.train_chunk from state `ts`: compiled ahead of time, one warm-up chunk, then `chunks` timed chunks, all
   inside `timing_gate`."""
   t0 = time.perf_counter()
   chunk = trainer.train_chunk.lower(ts).compile()
@@ -132,12 +132,12 @@ def time_chunks(trainer, ts, chunks):
     ts, m = chunk(ts)
     jax.block_until_ready(m)
     for _ in range(chunks):
-      u0 = int(ts.agent.updates)
+      u0 = np.asarray(ts.agent.updates)  # (seeds,) in a several-seed trainer: each seed's own count
       t0 = time.perf_counter()
       ts, m = chunk(ts)
       jax.block_until_ready(m)
       times.append(time.perf_counter() - t0)
-      upd.append(int(ts.agent.updates) - u0)
+      upd.append(int(np.max(np.asarray(ts.agent.updates) - u0)))
   return compile_s, float(np.median(times)), float(np.median(upd))
 
 

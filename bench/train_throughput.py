@@ -1,11 +1,14 @@
 """Training throughput: env steps/s and gradient updates/s of the full SAC loop, per num_envs.
 
   python bench/train_throughput.py --num_envs 512,2048 --preset paper [--chunks 3] [--iters 50]
+  python bench/train_throughput.py --num_envs 512 --preset paper --seeds 3   # 3 seeds vmapped in one program
 
 Each setting builds the trainer of the preset (learning from the first iteration, or with n-step
 returns the first whose window is full, so every timed chunk includes its updates), compiles one
 chunk (reported apart), then times `--chunks` chunks of `--iters` iterations and reports the
-median. The bare environment's steps/s at the same
+median. With --seeds N the trainer is train.py's several-seed one (TrainConfig.seeds): steps/s and
+updates/s are per seed, and the all-seeds rate is reported beside them. The bare environment's
+steps/s at the same
 num_envs (bench/env_throughput.py) is the reference: the issue's target is training >= 50% of it.
 """
 
@@ -33,6 +36,7 @@ flags.DEFINE_integer("batch_size", None, "Override the preset's batch size.")
 flags.DEFINE_float("utd", None, "Override the preset's update-to-data ratio.")
 flags.DEFINE_integer("buffer_size", None, "Override the preset's replay capacity.")
 flags.DEFINE_bool("tactile", True, "Tactile observation.")
+flags.DEFINE_integer("seeds", 1, "Seeds in one program (TrainConfig.seeds), as train.py --seeds.", lower_bound=1)
 flags.DEFINE_multi_string("agent_set", [], "Another learner config field as name=JSON value, repeatable: "
                           "--agent_set=update_order='\"brax\"' (bench/common.py parse_overrides).")
 flags.DEFINE_bool("bare_env", True, "Also time the bare env at the same num_envs, same call.")
@@ -57,10 +61,10 @@ def main(_):
         if getattr(FLAGS, k) is not None:
           agent[k] = getattr(FLAGS, k)
       cfg = preset(FLAGS.preset, env={"tactile": FLAGS.tactile}, agent=agent,
-                   train={"num_envs": n, "iters_per_chunk": FLAGS.iters})
+                   train={"num_envs": n, "iters_per_chunk": FLAGS.iters, "seeds": FLAGS.seeds})
     env = CaptureEnv(cfg.env)
     tr = Trainer(cfg, env)
-    compile_s, t, upd = common.time_chunks(tr, tr.init(jax.random.PRNGKey(0)), FLAGS.chunks)
+    compile_s, t, upd = common.time_chunks(tr, tr.init(), FLAGS.chunks)
     sps = n * FLAGS.iters / t
     ups = upd / t
     bare = float("nan")
@@ -69,7 +73,13 @@ def main(_):
       _, tb = common.time_fn(run, s0, jax.random.PRNGKey(1), repeats=FLAGS.chunks)
       bare = n * FLAGS.iters / tb
     print(f"{n:>8} {compile_s:>9.1f} {sps:>14,.0f} {ups:>10,.0f} {bare:>17,.0f} {sps / bare:>6.2f}", flush=True)
-    name = f"train_throughput/{FLAGS.preset}" + (f"/{FLAGS.tag}" if FLAGS.tag else "")
+    seeds = FLAGS.seeds
+    name = (f"train_throughput/{FLAGS.preset}" + (f"/seeds{seeds}" if seeds > 1 else "")
+            + (f"/{FLAGS.tag}" if FLAGS.tag else ""))
+    if seeds > 1:
+      print(f"{'':>8} {seeds} seeds: {seeds * sps:,.0f} env steps/s and {seeds * ups:,.0f} updates/s in all",
+            flush=True)
+      rows += [(name, n, "env_steps_per_s_all_seeds", seeds * sps), (name, n, "seeds", seeds)]
     rows += [(name, n, "env_steps_per_s", sps), (name, n, "updates_per_s", ups),
              (name, n, "compile_s", compile_s), (name, n, "utd", tr.effective_utd),
              (name, n, "batch_size", cfg.agent.batch_size)]

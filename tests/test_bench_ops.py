@@ -80,3 +80,25 @@ def test_both_spellings_of_a_conditionals_branches_count_alike():
   assert len(pattern.findall(text)) == 1
   predicate_form = pattern.sub(r"true_computation=%\1, false_computation=%\2", text)
   assert common.loop_body_ops(predicate_form) == common.loop_body_ops(text) > _ops(_chain(1), jnp.ones((4, 4)))
+
+
+def test_time_chunks_counts_each_seeds_updates_not_their_sum():
+  """bench/common.py `time_chunks` on a several-seed state (train_throughput.py --seeds): the
+  updates per chunk are each seed's (the per-seed rate), whether the counter is a scalar (one
+  seed) or has a seed axis."""
+  from types import SimpleNamespace
+
+  from flax import struct
+
+  @struct.dataclass
+  class Agent:
+    updates: jax.Array
+
+  @struct.dataclass
+  class State:
+    agent: Agent
+
+  for updates in (jnp.int32(0), jnp.zeros((3,), jnp.int32)):
+    chunk = jax.jit(lambda ts: (State(Agent(ts.agent.updates + 7)), {"loss": jnp.float32(0)}))
+    compile_s, t, upd = common.time_chunks(SimpleNamespace(train_chunk=chunk), State(Agent(updates)), 3)
+    assert upd == 7 and t > 0 and compile_s >= 0
