@@ -3,7 +3,9 @@
 # time allows" at the paper's 20M steps): bench/train_throughput.py at 512 envs with 1, 3 and 6
 # seeds vmapped (train.py --seeds), each its own process one after another, TF32 networks and
 # observation normalisation as session 46's 20M run. A 20M-step run of S seeds fits a session's
-# device time (about 1,250 s of training over three calls) only if the per-seed rate is >= 16k.
+# device time (about 1,300 s of training in three full calls when no start is refused: session
+# 45's first two calls trained 9.11M and 10.45M steps in 501 and 511 s) only if the per-seed rate
+# is >= 15.5k.
 #   carry: [".whl"];  command: BUDGET=300 bash bench/gpu_paper_seeds.sh
 # Comes back: $OUT/log.txt, $OUT/results.csv (rows train_throughput/paper[/seedsS]/tf32_obsnorm).
 set -uo pipefail

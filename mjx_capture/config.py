@@ -451,9 +451,9 @@ class RunConfig:
     observation normalisation and never with it (docs/results.md, sessions 45-46)."""
     touch_seen = self.env.tactile and self.train.blind_touch_seeds < self.train.seeds
     if touch_seen and not self.agent.obs_norm:
-      return ("note: the touch force reaches the networks raw, in N (--obs_norm=false); at 20M steps "
-              "this made the paper preset's tactile critic diverge and --obs_norm=true kept it "
-              "stable (docs/results.md)",)
+      return ("note: the touch force reaches the networks raw, in N (--obs_norm=false); so fed, the "
+              "paper preset's tactile critic diverged five times in 20M steps (one seed), and not once "
+              "with --obs_norm=true (docs/results.md)",)
     return ()
 
   def to_dict(self) -> dict:
@@ -503,7 +503,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # (the paper's code normalises nothing), so the tactile arm feeds its networks the summed force
     # in N, thousands in contact: on one H100 at 20M steps (docs/results.md, sessions 45-46) the
     # tactile critic's loss exploded five times to 7e4-3e7 and the last policy captured nothing;
-    # with `--obs_norm=true` the same run's loss stayed <= 7.2 (last policy 0.87, best 0.966).
+    # with `--obs_norm=true` the same run's loss stayed at most 7.21 (last policy 0.87, best 0.966).
     "paper": {"agent": {"name": "sac"}, "train": {}},
     # Wall-clock on one GPU (FastSAC / FastTD3 recipe: large batch, LayerNorm critics, observation
     # normalisation, many parallel envs, a higher UTD per wall-second). Tuned in bench/RESULTS.md.
