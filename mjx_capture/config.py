@@ -357,7 +357,8 @@ class TrainConfig:
   keep_checkpoints: int = 3
   """Checkpoints kept on disk (the oldest are deleted)."""
   checkpoint_buffer: bool = True
-  """Include the replay buffer in checkpoints (needed for an exact resume)."""
+  """Include the replay buffer in checkpoints (needed for an exact resume). Without it a resume
+  starts from an empty replay and updates at once from what it collects anew (it says so)."""
   time_limit_s: float = 0.0
   """Wall-clock budget of the run, compile included; when reached the run ends as if its step
   budget were spent (final evaluation, export, checkpoint). 0 = no limit."""

@@ -160,6 +160,29 @@ def test_resume_matches_uninterrupted_run(full_run, tmp_path):
 
 
 @pytest.mark.slow
+def test_a_bufferless_checkpoint_resumes_without_its_replay_and_says_so(tmp_path, capsys):
+  """TrainConfig.checkpoint_buffer=False: the checkpoint leaves the replay out (the cross-session
+  form: a few MB instead of the whole buffer), and a resume from it restores the fresh state's
+  empty replay, tells the user, and trains on to the end."""
+  cfg = tiny_config(checkpoint_buffer=False)
+  d = str(tmp_path / "nobuf")
+  runner.train(cfg, d, progress=False, max_chunks=1)
+  ckpt = os.path.join(d, "checkpoints")
+  tr = Trainer(cfg, CaptureEnv(cfg.env))
+  fresh = tr.init()
+  ts, meta = checkpoint.restore(ckpt, fresh)
+  assert meta["exclude"] == ["buffer"] and int(ts.env_steps) == 100 and int(np.max(ts.buffer.size)) == 0
+  n_buffer = len(jax.tree.leaves(fresh.buffer))
+  assert len(meta["manifest"]) == len(jax.tree.leaves(fresh)) - n_buffer  # no replay array saved
+  capsys.readouterr()
+  runner.train(cfg, d, resume=True, progress=True)
+  out = capsys.readouterr().out
+  assert "resumed from checkpoint at 100 env steps" in out and "resumed without its replay" in out
+  with open(os.path.join(d, "train.csv")) as f:
+    assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100, 200, 300]
+
+
+@pytest.mark.slow
 def test_killed_process_resumes(full_run, tmp_path):
   """SIGKILL a real train.py process after its first checkpoint, then resume to the same end."""
   d_full, _ = full_run

@@ -147,11 +147,14 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
   best = Selection(tc.select_on, seeds)
   best_path = os.path.join(ckpt_dir, "best.json")
   if resume:  # the fresh state is only restore's template: dropped with the future, not kept beside
-    ts, _ = checkpoint.restore(ckpt_dir, ts_ready.result())
+    ts, meta = checkpoint.restore(ckpt_dir, ts_ready.result())
     ts_ready = None
     best.load(best_path)
     t_start -= best.wall_s
     prog.note(f"resumed from checkpoint at {int(np.max(ts.env_steps)):,} env steps")
+    if "buffer" in meta.get("exclude", ()):  # the checkpoint's own choice, whatever this run's flag
+      prog.note("resumed without its replay (saved with --checkpoint_buffer=false): the updates go on "
+                "at once from the transitions collected from here on, not an exact resume")
   steps_of = lambda ts: int(np.max(jax.device_get(ts.env_steps)))  # every seed steps in lockstep
   start_steps = steps_of(ts) if resume else 0
   if resume and start_steps >= tc.total_steps:
