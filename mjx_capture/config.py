@@ -357,8 +357,10 @@ class TrainConfig:
   keep_checkpoints: int = 3
   """Checkpoints kept on disk (the oldest are deleted)."""
   checkpoint_buffer: bool = True
-  """Include the replay buffer in checkpoints (needed for an exact resume). Without it a resume
-  starts from an empty replay and updates at once from what it collects anew (it says so)."""
+  """Include the replay buffer in checkpoints (needed for an exact resume). Without it a checkpoint
+  is a few MB (no replay: 360 MB per 1M transitions of the 40-D observation), small enough to
+  move between machines, and a resume refills the replay with the restored policy before it
+  learns again (Trainer.refill; not counted in env steps, and it says so)."""
   time_limit_s: float = 0.0
   """Wall-clock budget of the run, compile included; when reached the run ends as if its step
   budget were spent (final evaluation, export, checkpoint). 0 = no limit."""

@@ -160,26 +160,49 @@ def test_resume_matches_uninterrupted_run(full_run, tmp_path):
 
 
 @pytest.mark.slow
-def test_a_bufferless_checkpoint_resumes_without_its_replay_and_says_so(tmp_path, capsys):
-  """TrainConfig.checkpoint_buffer=False: the checkpoint leaves the replay out (the cross-session
-  form: a few MB instead of the whole buffer), and a resume from it restores the fresh state's
-  empty replay, tells the user, and trains on to the end."""
+def test_a_bufferless_checkpoint_resumes_with_a_refilled_replay_and_says_so(tmp_path, capsys):
+  """TrainConfig.checkpoint_buffer=False: the checkpoint leaves the replay out (the form that can
+  travel between machines: no 1M-transition buffer), and a resume from it refills the replay with
+  the restored policy before it learns again (Trainer.refill): no update, the step counters put
+  back; the run then trains on to its end and says what it did."""
   cfg = tiny_config(checkpoint_buffer=False)
   d = str(tmp_path / "nobuf")
   runner.train(cfg, d, progress=False, max_chunks=1)
   ckpt = os.path.join(d, "checkpoints")
   tr = Trainer(cfg, CaptureEnv(cfg.env))
   fresh = tr.init()
-  ts, meta = checkpoint.restore(ckpt, fresh)
-  assert meta["exclude"] == ["buffer"] and int(ts.env_steps) == 100 and int(np.max(ts.buffer.size)) == 0
   n_buffer = len(jax.tree.leaves(fresh.buffer))
-  assert len(meta["manifest"]) == len(jax.tree.leaves(fresh)) - n_buffer  # no replay array saved
+  ts, meta = checkpoint.restore(ckpt, fresh)
+  assert meta["exclude"] == ["buffer"] and len(meta["manifest"]) == len(jax.tree.leaves(fresh)) - n_buffer
+  assert int(ts.env_steps) == 100 and int(np.max(ts.buffer.size)) == 0  # the fresh state's empty replay
+  before = jax.device_get((tr.policy_params(ts), ts.env_steps, ts.iteration, ts.agent.updates))
+  filled, collected = tr.refill(ts)
+  assert collected == 100 and int(np.sum(filled.buffer.size)) == 100  # as many as the run had collected
+  after = jax.device_get((tr.policy_params(filled), filled.env_steps, filled.iteration, filled.agent.updates))
+  for a, b in zip(jax.tree.leaves(before), jax.tree.leaves(after)):
+    np.testing.assert_array_equal(a, b)  # no update, counters as restored
+  assert not np.allclose(np.asarray(filled.buffer.data.obs[:100]), 0.0)  # the policy's transitions
   capsys.readouterr()
   runner.train(cfg, d, resume=True, progress=True)
   out = capsys.readouterr().out
-  assert "resumed from checkpoint at 100 env steps" in out and "resumed without its replay" in out
+  assert "resumed from checkpoint at 100 env steps" in out
+  assert "resumed without its replay (saved with --checkpoint_buffer=false): refilled it with 100 transitions" in out
   with open(os.path.join(d, "train.csv")) as f:
     assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100, 200, 300]
+
+
+def test_the_several_seed_refill_keeps_one_state_per_seed_and_no_update():
+  """Trainer.refill's program for several seeds (traced only): the state keeps its seed axis, the
+  step counters one per seed, and no update is traced (the collect chunk has one cond, the
+  warm-up's, where the training chunk has two or more)."""
+  from tests.test_levers import _all_eqns
+
+  tr = Trainer(tiny_config(seeds=2), CaptureEnv(tiny_config().env))
+  ts = jax.eval_shape(tr.init)
+  out = jax.eval_shape(tr.collect_chunk, ts)
+  assert jax.tree.map(lambda x: x.shape, out) == jax.tree.map(lambda x: x.shape, ts)
+  conds = lambda fn: sum(e.primitive.name == "cond" for e in _all_eqns(jax.make_jaxpr(fn)(ts).jaxpr))
+  assert conds(tr._collect_seeds) == 1 and conds(tr.chunk_seeds) >= 2
 
 
 @pytest.mark.slow

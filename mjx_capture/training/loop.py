@@ -148,13 +148,11 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
   best_path = os.path.join(ckpt_dir, "best.json")
   if resume:  # the fresh state is only restore's template: dropped with the future, not kept beside
     ts, meta = checkpoint.restore(ckpt_dir, ts_ready.result())
+    bufferless = "buffer" in meta.get("exclude", ())  # the checkpoint's own choice, whatever this run's flag
     ts_ready = None
     best.load(best_path)
     t_start -= best.wall_s
     prog.note(f"resumed from checkpoint at {int(np.max(ts.env_steps)):,} env steps")
-    if "buffer" in meta.get("exclude", ()):  # the checkpoint's own choice, whatever this run's flag
-      prog.note("resumed without its replay (saved with --checkpoint_buffer=false): the updates go on "
-                "at once from the transitions collected from here on, not an exact resume")
   steps_of = lambda ts: int(np.max(jax.device_get(ts.env_steps)))  # every seed steps in lockstep
   start_steps = steps_of(ts) if resume else 0
   if resume and start_steps >= tc.total_steps:
@@ -165,6 +163,11 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
   if not resume:  # a failed compile or run of the start state surfaces here, after the traces
     ts, ts_ready = ts_ready.result(), None
   startup.mark("programs")
+  if resume and bufferless:  # after prepare, which traces the chunk first (from empty trace caches)
+    ts, refilled = trainer.refill(ts)
+    prog.note(f"resumed without its replay (saved with --checkpoint_buffer=false): refilled it with "
+              f"{refilled:,} transitions of the restored policy, no updates, not counted in env steps; "
+              "not an exact resume")
   if not resume:  # a folder whose earlier run never reached a checkpoint: its logs start anew
     for name in ("train.csv", "eval.csv", "final.json"):
       if os.path.exists(os.path.join(logdir, name)):

@@ -18,6 +18,7 @@ from typing import Any, Optional, Sequence
 import flax.struct
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.sharding import Mesh
 
 from mjx_capture import agents, program_store
@@ -163,6 +164,9 @@ class Trainer:
     over_seeds = (lambda f, **kw: jax.vmap(f, **kw)) if self.seeds > 1 else (lambda f, **kw: f)
     self._init_jit = jax.jit(over_seeds(self.init_state), **init_out)
     self.train_chunk = jax.jit(self.chunk_seeds if self.seeds > 1 else self.chunk, donate_argnums=0, **chunk_out)
+    collect_out = {} if mesh is None else {"out_shardings": self.state_shardings}
+    self.collect_chunk = jax.jit(self._collect_seeds if self.seeds > 1 else self._collect, donate_argnums=0,
+                                 **collect_out)
     self._evaluate = jax.jit(over_seeds(self.evaluate_one, in_axes=(0, 0, None, None, 0)), static_argnums=3)
     gains = jnp.asarray([0.0 if cfg.train.is_blind(i) else 1.0 for i in range(self.seeds)], jnp.float32)
     self.touch_gains = gains if self.seeds > 1 else gains[0]
@@ -370,7 +374,9 @@ class Trainer:
     due = (env_steps + self.cfg.train.num_envs >= ac.learning_starts) & (iteration % self.update_every == 0)
     return warm, due
 
-  def iteration(self, ts: TrainerState, _):
+  def iteration(self, ts: TrainerState, _, learn: bool = True):
+    """One iteration: every env steps once, its transitions go into the replay, and the updates
+    run when due; with learn=False (collect_chunk) no update is traced at all."""
     ac, n = self.cfg.agent, self.cfg.train.num_envs
     key, k_act, k_rand, k_upd = jax.random.split(ts.key, 4)
     obs = self.seen(ts.touch_gain, ts.env_state.obs)
@@ -401,7 +407,7 @@ class Trainer:
       shapes = jax.eval_shape(do_updates, agent_state)[1]
       return agent_state, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes), jnp.zeros(())
 
-    agent_state, losses, did = jax.lax.cond(due, do_updates, skip, ts.agent)
+    agent_state, losses, did = jax.lax.cond(due, do_updates, skip, ts.agent) if learn else skip(ts.agent)
 
     ep = episode_stats(env_state.done, info["episode"])
     new = TrainerState(agent_state, env_state, buffer, stats, key, env_steps, ts.iteration + 1, ts.touch_gain)
@@ -427,6 +433,32 @@ class Trainer:
     axes = self.seed_axes(ts)
     out, metrics = jax.vmap(self._chunk, in_axes=(axes,), out_axes=(axes, 0))(self.share_counters(ts))
     return self.split_counters(out), metrics
+
+  def _collect(self, ts: TrainerState) -> TrainerState:
+    """One seed's chunk of iterations without updates (collect_chunk is its jit; refill)."""
+    return jax.lax.scan(functools.partial(self.iteration, learn=False), ts, None, self.cfg.train.iters_per_chunk)[0]
+
+  def _collect_seeds(self, ts: TrainerState) -> TrainerState:
+    """_collect over a leading seed axis, the step counters shared as in chunk_seeds."""
+    axes = self.seed_axes(ts)
+    return self.split_counters(jax.vmap(self._collect, in_axes=(axes,), out_axes=axes)(self.share_counters(ts)))
+
+  def refill(self, ts: TrainerState) -> tuple[TrainerState, int]:
+    """A state restored without its replay (TrainConfig.checkpoint_buffer=False) gets one again:
+    the restored policy acts, with no update, until the replay holds as many transitions as it did
+    when saved (min(env steps, buffer_size), in whole chunks). The step counters are put back
+    after, so the run's schedule, its logs and its step budget go on from the checkpoint: these
+    transitions are not counted. Not the saved replay (its history is lost; a pinned head holds
+    the policy's transitions, not the warm-up's), but no update learns from a near-empty one.
+    Returns (state, transitions collected per seed)."""
+    steps = int(np.max(jax.device_get(ts.env_steps)))
+    per_chunk = self.cfg.train.num_envs * self.cfg.train.iters_per_chunk
+    chunks = -(-min(steps, self.cfg.agent.buffer_size) // per_chunk)
+    counters = [(np.asarray(jax.device_get(x)), x.sharding) for x in (ts.env_steps, ts.iteration)]
+    for _ in range(chunks):
+      ts = self.collect_chunk(ts)
+    (env_steps, iteration) = (jax.device_put(x, s) for x, s in counters)
+    return ts.replace(env_steps=env_steps, iteration=iteration), chunks * per_chunk
 
   @staticmethod
   def seed_axes(ts: TrainerState) -> TrainerState:
