@@ -176,6 +176,7 @@ def test_a_bufferless_checkpoint_resumes_with_a_refilled_replay_and_says_so(tmp_
   assert meta["exclude"] == ["buffer"] and len(meta["manifest"]) == len(jax.tree.leaves(fresh)) - n_buffer
   assert int(ts.env_steps) == 100 and int(np.max(ts.buffer.size)) == 0  # the fresh state's empty replay
   before = jax.device_get((tr.policy_params(ts), ts.env_steps, ts.iteration, ts.agent.updates))
+  assert tr.refill_chunks(100) == 1 and tr.refill_chunks(101) == 2 and tr.refill_chunks(10**6) == 10  # 1000 fill
   filled, collected = tr.refill(ts)
   assert collected == 100 and int(np.sum(filled.buffer.size)) == 100  # as many as the run had collected
   after = jax.device_get((tr.policy_params(filled), filled.env_steps, filled.iteration, filled.agent.updates))
@@ -186,7 +187,7 @@ def test_a_bufferless_checkpoint_resumes_with_a_refilled_replay_and_says_so(tmp_
   runner.train(cfg, d, resume=True, progress=True)
   out = capsys.readouterr().out
   assert "resumed from checkpoint at 100 env steps" in out
-  assert "resumed without its replay (saved with --checkpoint_buffer=false): refilled it with 100 transitions" in out
+  assert "resumed without its replay (saved with --checkpoint_buffer=false): refilling it with 100 transitions" in out
   with open(os.path.join(d, "train.csv")) as f:
     assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100, 200, 300]
 

@@ -164,10 +164,11 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
     ts, ts_ready = ts_ready.result(), None
   startup.mark("programs")
   if resume and bufferless:  # after prepare, which traces the chunk first (from empty trace caches)
-    ts, refilled = trainer.refill(ts)
-    prog.note(f"resumed without its replay (saved with --checkpoint_buffer=false): refilled it with "
-              f"{refilled:,} transitions of the restored policy, no updates, not counted in env steps; "
+    refill = trainer.refill_chunks(start_steps) * tc.num_envs * tc.iters_per_chunk
+    prog.note(f"resumed without its replay (saved with --checkpoint_buffer=false): refilling it with "
+              f"{refill:,} transitions of the restored policy, no updates, not counted in env steps; "
               "not an exact resume")
+    ts, _ = trainer.refill(ts)
   if not resume:  # a folder whose earlier run never reached a checkpoint: its logs start anew
     for name in ("train.csv", "eval.csv", "final.json"):
       if os.path.exists(os.path.join(logdir, name)):

@@ -451,14 +451,19 @@ class Trainer:
     transitions are not counted. Not the saved replay (its history is lost; a pinned head holds
     the policy's transitions, not the warm-up's), but no update learns from a near-empty one.
     Returns (state, transitions collected per seed)."""
-    steps = int(np.max(jax.device_get(ts.env_steps)))
-    per_chunk = self.cfg.train.num_envs * self.cfg.train.iters_per_chunk
-    chunks = -(-min(steps, self.cfg.agent.buffer_size) // per_chunk)
+    chunks = self.refill_chunks(int(np.max(jax.device_get(ts.env_steps))))
     counters = [(np.asarray(jax.device_get(x)), x.sharding) for x in (ts.env_steps, ts.iteration)]
     for _ in range(chunks):
       ts = self.collect_chunk(ts)
     (env_steps, iteration) = (jax.device_put(x, s) for x, s in counters)
-    return ts.replace(env_steps=env_steps, iteration=iteration), chunks * per_chunk
+    collected = chunks * self.cfg.train.num_envs * self.cfg.train.iters_per_chunk
+    return ts.replace(env_steps=env_steps, iteration=iteration), collected
+
+  def refill_chunks(self, env_steps: int) -> int:
+    """Collect chunks `refill` runs for a state restored at `env_steps`: whole chunks that hold
+    min(env_steps, buffer_size) transitions per seed."""
+    per_chunk = self.cfg.train.num_envs * self.cfg.train.iters_per_chunk
+    return -(-min(env_steps, self.cfg.agent.buffer_size) // per_chunk)
 
   @staticmethod
   def seed_axes(ts: TrainerState) -> TrainerState:
