@@ -164,7 +164,7 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
     ts, ts_ready = ts_ready.result(), None
   startup.mark("programs")
   if resume and bufferless:  # after prepare, which traces the chunk first (from empty trace caches)
-    refill = trainer.refill_chunks(start_steps) * tc.num_envs * tc.iters_per_chunk
+    refill = trainer.refill_chunks(start_steps) * tc.steps_per_chunk
     prog.note(f"resumed without its replay (saved with --checkpoint_buffer=false): refilling it with "
               f"{refill:,} transitions of the restored policy, no updates, not counted in env steps; "
               "not an exact resume")

@@ -430,9 +430,14 @@ class Trainer:
     warm-up iteration would pay for the updates it discards, every later one for the scripted
     controller. The counters leave the chunk as one per seed again."""
     self.trace_count += 1
+    return self._over_seeds(self._chunk, ts, with_metrics=True)
+
+  def _over_seeds(self, chunk_fn, ts: TrainerState, with_metrics: bool):
+    """One seed's `chunk_fn` (state -> state, or -> (state, metrics)) over a leading seed axis,
+    the step counters entering shared and leaving one per seed."""
     axes = self.seed_axes(ts)
-    out, metrics = jax.vmap(self._chunk, in_axes=(axes,), out_axes=(axes, 0))(self.share_counters(ts))
-    return self.split_counters(out), metrics
+    out = jax.vmap(chunk_fn, in_axes=(axes,), out_axes=(axes, 0) if with_metrics else axes)(self.share_counters(ts))
+    return (self.split_counters(out[0]), out[1]) if with_metrics else self.split_counters(out)
 
   def _collect(self, ts: TrainerState) -> TrainerState:
     """One seed's chunk of iterations without updates (collect_chunk is its jit; refill)."""
@@ -440,8 +445,7 @@ class Trainer:
 
   def _collect_seeds(self, ts: TrainerState) -> TrainerState:
     """_collect over a leading seed axis, the step counters shared as in chunk_seeds."""
-    axes = self.seed_axes(ts)
-    return self.split_counters(jax.vmap(self._collect, in_axes=(axes,), out_axes=axes)(self.share_counters(ts)))
+    return self._over_seeds(self._collect, ts, with_metrics=False)
 
   def refill(self, ts: TrainerState) -> tuple[TrainerState, int]:
     """A state restored without its replay (TrainConfig.checkpoint_buffer=False) gets one again:
@@ -451,19 +455,17 @@ class Trainer:
     transitions are not counted. Not the saved replay (its history is lost; a pinned head holds
     the policy's transitions, not the warm-up's), but no update learns from a near-empty one.
     Returns (state, transitions collected per seed)."""
-    chunks = self.refill_chunks(int(np.max(jax.device_get(ts.env_steps))))
     counters = [(np.asarray(jax.device_get(x)), x.sharding) for x in (ts.env_steps, ts.iteration)]
+    chunks = self.refill_chunks(int(np.max(counters[0][0])))
     for _ in range(chunks):
       ts = self.collect_chunk(ts)
     (env_steps, iteration) = (jax.device_put(x, s) for x, s in counters)
-    collected = chunks * self.cfg.train.num_envs * self.cfg.train.iters_per_chunk
-    return ts.replace(env_steps=env_steps, iteration=iteration), collected
+    return ts.replace(env_steps=env_steps, iteration=iteration), chunks * self.cfg.train.steps_per_chunk
 
   def refill_chunks(self, env_steps: int) -> int:
     """Collect chunks `refill` runs for a state restored at `env_steps`: whole chunks that hold
     min(env_steps, buffer_size) transitions per seed."""
-    per_chunk = self.cfg.train.num_envs * self.cfg.train.iters_per_chunk
-    return -(-min(env_steps, self.cfg.agent.buffer_size) // per_chunk)
+    return -(-min(env_steps, self.cfg.agent.buffer_size) // self.cfg.train.steps_per_chunk)
 
   @staticmethod
   def seed_axes(ts: TrainerState) -> TrainerState:
