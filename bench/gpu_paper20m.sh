@@ -29,10 +29,28 @@ cd "$(dirname "$0")/.."
 # (the check session 45 left: whether the tactile arm's critic explodes without it), with TAG
 # naming the run folder apart (runs/paper20m_tactile_true_TAG); EXTRA without TAG is refused
 # (before the wheels are installed), so that other flags never continue the plain run's folder.
+# SEEDS=N trains N seeds in one program (train.py --seeds). PORTABLE=1: a run that outlives its
+# machine and its session. Its checkpoints leave out the replay and the envs' state
+# (--checkpoint_buffer=false: about 3.3 MiB per seed, where the replay alone is 360 MB), and each
+# call packs the run folder with its newest checkpoint alone into $OUT/run.tar.gz
+# (bench/pack_run.sh: split into run.tar.gz.part-* of 15 MiB where larger, as a call brings back
+# files of 16 MiB at most). To go on in a later session, on a fresh machine:
+#   mkdir -p runs && cat <files_at>/run.tar.gz* | tar -xzf - -C runs
+#   carry: [".whl", "runs/<DIR's name>"];  command: the same, with the same TACTILE, SEEDS, PORTABLE
+# (the carried tree holds 64 MiB: the wheels take 38 MB and the tracked files without results/
+# about 8.4 MB, so delete results/ from the checkout for the call). Each resume refills the replay
+# with the restored policy (not an exact resume; train.py says so).
 TACTILE=${TACTILE:-true} PRECISION=${PRECISION-default} ENDING_S=${ENDING_S:-90} EXTRA=${EXTRA:-} TAG=${TAG:-}
+SEEDS=${SEEDS:-1} PORTABLE=${PORTABLE:-0}
 [[ -n $EXTRA && -z $TAG ]] && { echo "EXTRA=\"$EXTRA\" needs a TAG (the run folder's name)" >&2; exit 2; }
+[[ $SEEDS =~ ^[1-9][0-9]*$ ]] || { echo "SEEDS=$SEEDS: a whole number of seeds, 1 or more" >&2; exit 2; }
+[[ $PORTABLE == 0 || $PORTABLE == 1 ]] || { echo "PORTABLE=$PORTABLE: 0 or 1" >&2; exit 2; }
 DIR=runs/paper20m_tactile_$TACTILE${TAG:+_$TAG}
+(( SEEDS > 1 )) && DIR+=_seeds$SEEDS
+(( PORTABLE )) && DIR+=_portable
 read -r -a EXTRA_ARGS <<< "$EXTRA"
+(( SEEDS > 1 )) && EXTRA_ARGS+=(--seeds="$SEEDS")
+(( PORTABLE )) && EXTRA_ARGS+=(--checkpoint_buffer=false)
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 source bench/gpu_lib.sh
 ARGS=(--preset=paper --tactile="$TACTILE" --num_envs=512 --total_steps=20000000 --heldout_episodes=1000
@@ -53,4 +71,5 @@ echo "wall-clock before this call: $PREV s" | tee -a "$LOG"
 run 120 python3 train.py "${ARGS[@]}" --time_limit_s=$(( PREV + $(left) - ENDING_S ))
 for f in config.json train.csv eval.csv final.json; do [[ -f $DIR/$f ]] && cp "$DIR/$f" "$OUT/"; done
 tar -czf "$OUT/policies.tar.gz" -C "$DIR" $(cd "$DIR" && ls -d policy_* seed*/policy_* 2>/dev/null) 2>/dev/null
+(( PORTABLE )) && bash bench/pack_run.sh "$DIR" "$OUT" 2>&1 | tee -a "$LOG"
 echo "done at $(( $(date +%s) - T0 )) s; run folder: $(du -sh "$DIR" | cut -f1)" | tee -a "$LOG"

@@ -357,10 +357,12 @@ class TrainConfig:
   keep_checkpoints: int = 3
   """Checkpoints kept on disk (the oldest are deleted)."""
   checkpoint_buffer: bool = True
-  """Include the replay buffer in checkpoints (needed for an exact resume). Without it a checkpoint
-  is a few MB (no replay: 360 MB per 1M transitions of the 40-D observation), small enough to
-  move between machines, and a resume refills the replay with the restored policy before it
-  learns again (Trainer.refill; not counted in env steps, and it says so)."""
+  """Include the replay buffer and the envs' state in checkpoints (needed for an exact resume).
+  Without them a checkpoint holds the agent, the observation statistics and the counters: about
+  3.3 MiB per seed for the paper preset (the replay alone is 360 MB per 1M transitions of the
+  40-D observation), small enough to move between machines. A resume then restarts the envs from
+  the run's first episodes and refills the replay with the restored policy before it learns again
+  (Trainer.refill; not counted in env steps, and it says so)."""
   time_limit_s: float = 0.0
   """Wall-clock budget of the run, compile included; when reached the run ends as if its step
   budget were spent (final evaluation, export, checkpoint). 0 = no limit."""

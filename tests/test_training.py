@@ -4,9 +4,11 @@ kill-and-resume, refusals with clear messages, no re-tracing."""
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tarfile
 import threading
 import time
 
@@ -161,20 +163,31 @@ def test_resume_matches_uninterrupted_run(full_run, tmp_path):
 
 @pytest.mark.slow
 def test_a_bufferless_checkpoint_resumes_with_a_refilled_replay_and_says_so(tmp_path, capsys):
-  """TrainConfig.checkpoint_buffer=False: the checkpoint leaves the replay out (the form that can
-  travel between machines: no 1M-transition buffer), and a resume from it refills the replay with
-  the restored policy before it learns again (Trainer.refill): no update, the step counters put
+  """TrainConfig.checkpoint_buffer=False: the checkpoint leaves the replay and the envs' state out
+  (the form that can travel between machines: no 1M-transition buffer), and a resume from it, in
+  another folder as on another machine, restarts the envs and refills the replay with the
+  restored policy before it learns again (Trainer.refill): no update, the step counters put
   back; the run then trains on to its end and says what it did."""
   cfg = tiny_config(checkpoint_buffer=False)
-  d = str(tmp_path / "nobuf")
-  runner.train(cfg, d, progress=False, max_chunks=1)
+  d0 = str(tmp_path / "nobuf")
+  runner.train(cfg, d0, progress=False, max_chunks=1)
+  r = subprocess.run(["bash", os.path.join(ROOT, "bench", "pack_run.sh"), d0, str(tmp_path / "packed")],
+                     capture_output=True, text=True)  # as bench/gpu_paper20m.sh ships it (PORTABLE=1)
+  assert r.returncode == 0, r.stderr
+  shutil.rmtree(d0)  # nothing of the checkpoint may point back to where it was written
+  with tarfile.open(tmp_path / "packed" / "run.tar.gz") as tar:
+    tar.extractall(tmp_path / "elsewhere", filter="data")
+  d = str(tmp_path / "elsewhere" / "nobuf")
   ckpt = os.path.join(d, "checkpoints")
   tr = Trainer(cfg, CaptureEnv(cfg.env))
   fresh = tr.init()
-  n_buffer = len(jax.tree.leaves(fresh.buffer))
+  n_left_out = len(jax.tree.leaves(fresh.buffer)) + len(jax.tree.leaves(fresh.env_state))
   ts, meta = checkpoint.restore(ckpt, fresh)
-  assert meta["exclude"] == ["buffer"] and len(meta["manifest"]) == len(jax.tree.leaves(fresh)) - n_buffer
+  assert meta["exclude"] == ["buffer", "env_state"]
+  assert len(meta["manifest"]) == len(jax.tree.leaves(fresh)) - n_left_out
   assert int(ts.env_steps) == 100 and int(np.max(ts.buffer.size)) == 0  # the fresh state's empty replay
+  for a, b in zip(jax.tree.leaves(ts.env_state), jax.tree.leaves(fresh.env_state)):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))  # the envs back at their first episodes
   before = jax.device_get((tr.policy_params(ts), ts.env_steps, ts.iteration, ts.agent.updates))
   assert tr.refill_chunks(100) == 1 and tr.refill_chunks(101) == 2 and tr.refill_chunks(10**6) == 10  # 1000 fill
   filled, collected = tr.refill(ts)
@@ -187,7 +200,8 @@ def test_a_bufferless_checkpoint_resumes_with_a_refilled_replay_and_says_so(tmp_
   runner.train(cfg, d, resume=True, progress=True)
   out = capsys.readouterr().out
   assert "resumed from checkpoint at 100 env steps" in out
-  assert "resumed without its replay (saved with --checkpoint_buffer=false): refilling it with 100 transitions" in out
+  assert ("resumed without its replay and env state (saved with --checkpoint_buffer=false): the envs restart "
+          "from their first episodes; refilling the replay with 100 transitions") in out
   with open(os.path.join(d, "train.csv")) as f:
     assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100, 200, 300]
 
@@ -397,3 +411,31 @@ def test_a_run_that_cannot_fit_is_refused_before_allocation():
     def memory_stats(self):
       return {"bytes_limit": int(est["need"] / 0.95), "bytes_in_use": 0}
   assert memory.check(tr, device=Tight()).startswith("warning: this run needs about")
+
+
+@pytest.mark.slow
+def test_refill_costs_strip_rewrites_a_checkpoint_as_a_bufferless_run_writes_it(full_run, tmp_path):
+  """bench/refill_cost.py's --strip: the tiny run's newest checkpoint (with its replay) written
+  again without the replay and the envs' state, its config.json saying so, and the agent's arrays
+  unchanged; a checkpoint that already leaves them out is refused."""
+  from bench import refill_cost
+  from mjx_capture.training.loop import PORTABLE_EXCLUDE
+
+  d_full, _ = full_run
+  d = str(tmp_path / "stripped")
+  shutil.copytree(d_full, d)
+  cfg = tiny_config()
+  fresh = Trainer(cfg, CaptureEnv(cfg.env)).init()
+  before, meta = checkpoint.restore(os.path.join(d, "checkpoints"), fresh)
+  assert meta["exclude"] == []
+  assert refill_cost.strip(d) == 300
+  with open(os.path.join(d, "config.json")) as f:
+    assert json.load(f)["train"]["checkpoint_buffer"] is False
+  after, meta = checkpoint.restore(os.path.join(d, "checkpoints"), fresh)
+  assert meta["exclude"] == list(PORTABLE_EXCLUDE)
+  for a, b in zip(jax.tree.leaves((before.agent, before.obs_stats, before.key, before.env_steps)),
+                  jax.tree.leaves((after.agent, after.obs_stats, after.key, after.env_steps))):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+  assert int(np.sum(after.buffer.size)) == 0 and int(np.sum(before.buffer.size)) > 0
+  with pytest.raises(SystemExit, match="already leaves out"):
+    refill_cost.strip(d)

@@ -39,6 +39,13 @@ from mjx_capture.training.trainer import Trainer
 RESUMABLE_CHANGES = SCHEDULING_FIELDS | {"total_steps", "eval_every", "eval_episodes", "heldout_episodes"}
 
 
+# What a checkpoint leaves out with TrainConfig.checkpoint_buffer=False. Without its replay a resume
+# refills it, stepping the envs for as many transitions first, so their saved state (most of what
+# is left: 5.5 of 8.8 MiB per seed for the paper preset at 512 envs) would only set where that
+# refill starts: it stays out too, and the envs restart from the run's first episodes.
+PORTABLE_EXCLUDE = ("buffer", "env_state")
+
+
 class RunError(RuntimeError):
   """A run cannot start or continue (reported as one line by train.py)."""
 
@@ -143,12 +150,13 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
     prog.note(trainer.memory_warning)
   for note in (*cfg.notes(), *trainer.agent.notes):
     prog.note(note)
-  exclude = () if tc.checkpoint_buffer else ("buffer",)
+  exclude = () if tc.checkpoint_buffer else PORTABLE_EXCLUDE
   best = Selection(tc.select_on, seeds)
   best_path = os.path.join(ckpt_dir, "best.json")
   if resume:  # the fresh state is only restore's template: dropped with the future, not kept beside
     ts, meta = checkpoint.restore(ckpt_dir, ts_ready.result())
-    bufferless = "buffer" in meta.get("exclude", ())  # the checkpoint's own choice, whatever this run's flag
+    saved_without = meta.get("exclude", ())  # the checkpoint's own choice, whatever this run's flag
+    bufferless = "buffer" in saved_without
     ts_ready = None
     best.load(best_path)
     t_start -= best.wall_s
@@ -165,9 +173,11 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
   startup.mark("programs")
   if resume and bufferless:  # after prepare, which traces the chunk first (from empty trace caches)
     refill = trainer.refill_chunks(start_steps) * tc.steps_per_chunk
-    prog.note(f"resumed without its replay (saved with --checkpoint_buffer=false): refilling it with "
-              f"{refill:,} transitions of the restored policy, no updates, not counted in env steps; "
-              "not an exact resume")
+    restart = "env_state" in saved_without  # bufferless checkpoints written before the envs' state was left out hold it
+    prog.note(f"resumed without its replay{' and env state' if restart else ''} (saved with "
+              f"--checkpoint_buffer=false): {'the envs restart from their first episodes; ' if restart else ''}"
+              f"refilling the replay with {refill:,} transitions of the restored policy, no updates, "
+              "not counted in env steps; not an exact resume")
     ts, _ = trainer.refill(ts)
   if not resume:  # a folder whose earlier run never reached a checkpoint: its logs start anew
     for name in ("train.csv", "eval.csv", "final.json"):

@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# pack_run.sh RUN_DIR OUT_DIR [PART]: packs a run folder so that it can be resumed on another
+# machine, into OUT_DIR/run.tar.gz, split into run.tar.gz.part-NN of PART bytes (split's sizes:
+# 15M by default) where it is larger, as a device call brings back files of 16 MiB at most.
+# Packed: everything a resume reads, that is the newest complete checkpoint, checkpoints/best.json
+# (the selection and the wall-clock so far), config.json, the logs and the exported policies; left
+# behind: older checkpoints, an unfinished write (orbax's STEP.orbax-checkpoint-tmp-*) and the run
+# lock. Meant for runs whose checkpoints leave the replay out (--checkpoint_buffer=false); unpack
+# with `mkdir -p runs && cat OUT_DIR/run.tar.gz* | tar -xzf - -C runs`.
+set -euo pipefail
+(( $# >= 2 )) || { echo "usage: pack_run.sh RUN_DIR OUT_DIR [PART]" >&2; exit 2; }
+DIR=${1%/} OUT_DIR=$2 PART=${3:-15M}
+NEWEST=$(ls "$DIR/checkpoints" 2>/dev/null | grep -x '[0-9][0-9]*' | sort -n | tail -1 || true)
+[[ -n $NEWEST ]] || { echo "pack_run.sh: $DIR holds no complete checkpoint" >&2; exit 2; }
+PARENT=$(dirname "$DIR") NAME=$(basename "$DIR")
+LIST=$(mktemp); trap 'rm -f "$LIST"' EXIT
+( cd "$PARENT"
+  find "$NAME" -path "$NAME/checkpoints" -prune -o ! -name .lock -print
+  echo "$NAME/checkpoints"
+  find "$NAME/checkpoints/$NEWEST"
+  [[ -f $NAME/checkpoints/best.json ]] && echo "$NAME/checkpoints/best.json" || true ) > "$LIST"
+mkdir -p "$OUT_DIR"
+rm -f "$OUT_DIR"/run.tar.gz "$OUT_DIR"/run.tar.gz.part-*
+tar -czf "$OUT_DIR/run.tar.gz" --no-recursion -C "$PARENT" -T "$LIST"
+BYTES=$(stat -c %s "$OUT_DIR/run.tar.gz")
+if (( BYTES > $(numfmt --from=iec "$PART") )); then
+  split -b "$PART" -d "$OUT_DIR/run.tar.gz" "$OUT_DIR/run.tar.gz.part-" && rm "$OUT_DIR/run.tar.gz"
+fi
+echo "packed $DIR (checkpoint $NEWEST) into $OUT_DIR: $BYTES bytes in $(ls "$OUT_DIR" | grep -c '^run\.tar\.gz') file(s)"
