@@ -22,7 +22,7 @@
 # recorded, checkpoints/best.json's wall_s), so each call gives the time before plus what this
 # call has left, less ENDING_S for the ending (periodic evaluation, 1000 held-out episodes of the
 # best and last policy, the checkpoint with its replay). Comes back: $OUT/log.txt, config.json, train.csv,
-# eval.csv, final.json, policies.tar.gz.
+# eval.csv, final.json, policies.tar.gz; with PORTABLE=1 (below) log.txt and run.tar.gz[.part-*].
 set -uo pipefail
 cd "$(dirname "$0")/.."
 # EXTRA: more train.py flags, split at whitespace (no quoted spaces), e.g. EXTRA="--obs_norm=true"
@@ -51,10 +51,12 @@ DIR=runs/paper20m_tactile_$TACTILE${TAG:+_$TAG}
 read -r -a EXTRA_ARGS <<< "$EXTRA"
 (( SEEDS > 1 )) && EXTRA_ARGS+=(--seeds="$SEEDS")
 (( PORTABLE )) && EXTRA_ARGS+=(--checkpoint_buffer=false)
-export XLA_PYTHON_CLIENT_PREALLOCATE=false
-source bench/gpu_lib.sh
 ARGS=(--preset=paper --tactile="$TACTILE" --num_envs=512 --total_steps=20000000 --heldout_episodes=1000
       --network_precision="$PRECISION" --logdir="$DIR" "${EXTRA_ARGS[@]}")
+# DRY_RUN=1: say the run folder and the command (before --resume and the time limit), nothing more.
+[[ -n ${DRY_RUN:-} ]] && { echo "$DIR"; echo "train.py ${ARGS[*]}"; exit 0; }
+export XLA_PYTHON_CLIENT_PREALLOCATE=false
+source bench/gpu_lib.sh
 # A completed checkpoint is a folder named by its step alone (orbax writes to STEP.orbax-checkpoint-
 # tmp-* first): a call killed in its first save leaves none, and the next starts afresh rather
 # than fail to resume.
@@ -69,7 +71,12 @@ nvidia-smi --query-gpu=name,memory.total --format=csv | tee -a "$LOG"
 echo "run folder $DIR: $(ls "$DIR" 2>/dev/null | tr '\n' ' ')" | tee -a "$LOG"
 echo "wall-clock before this call: $PREV s" | tee -a "$LOG"
 run 120 python3 train.py "${ARGS[@]}" --time_limit_s=$(( PREV + $(left) - ENDING_S ))
-for f in config.json train.csv eval.csv final.json; do [[ -f $DIR/$f ]] && cp "$DIR/$f" "$OUT/"; done
-tar -czf "$OUT/policies.tar.gz" -C "$DIR" $(cd "$DIR" && ls -d policy_* seed*/policy_* 2>/dev/null) 2>/dev/null
-(( PORTABLE )) && bash bench/pack_run.sh "$DIR" "$OUT" 2>&1 | tee -a "$LOG"
+# A call brings back 8 files at most: a portable run's folder comes whole in run.tar.gz (its logs,
+# final.json and policies with it), so that its parts have the room.
+if (( PORTABLE )); then
+  bash bench/pack_run.sh "$DIR" "$OUT" 2>&1 | tee -a "$LOG"
+else
+  for f in config.json train.csv eval.csv final.json; do [[ -f $DIR/$f ]] && cp "$DIR/$f" "$OUT/"; done
+  tar -czf "$OUT/policies.tar.gz" -C "$DIR" $(cd "$DIR" && ls -d policy_* seed*/policy_* 2>/dev/null) 2>/dev/null
+fi
 echo "done at $(( $(date +%s) - T0 )) s; run folder: $(du -sh "$DIR" | cut -f1)" | tee -a "$LOG"

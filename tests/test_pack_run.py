@@ -1,7 +1,8 @@
 """bench/pack_run.sh: a run folder packed to move to another machine (the device's calls bring
 back files of 16 MiB at most): the newest complete checkpoint and what a resume reads, nothing
-else, split where larger than a part, and whole again when the parts are joined. (That a packed
-bufferless run resumes: tests/test_training.py.)"""
+else, split where larger than a part, and whole again when the parts are joined; and
+bench/gpu_paper20m.sh's run folder and command for such a run (DRY_RUN). (That a packed bufferless
+run resumes: tests/test_training.py.)"""
 
 import io
 import os
@@ -72,3 +73,29 @@ def test_a_folder_without_a_complete_checkpoint_is_refused_in_one_line(tmp_path)
   r = _pack(run, tmp_path / "out")
   assert r.returncode == 2 and r.stderr.strip() == f"pack_run.sh: {run} holds no complete checkpoint"
   assert not (tmp_path / "out").exists()
+
+
+def _paper20m(**env):
+  return subprocess.run(["bash", os.path.join(ROOT, "bench", "gpu_paper20m.sh")], capture_output=True, text=True,
+                        env={**os.environ, "DRY_RUN": "1", **env})
+
+
+def test_gpu_paper20m_names_a_portable_several_seed_run_apart_and_asks_for_its_checkpoints():
+  r = _paper20m(TACTILE="false", SEEDS="3", PORTABLE="1")
+  assert r.returncode == 0, r.stderr
+  folder, command = r.stdout.strip().splitlines()
+  assert folder == "runs/paper20m_tactile_false_seeds3_portable"
+  assert command.split() == ["train.py", "--preset=paper", "--tactile=false", "--num_envs=512",
+                             "--total_steps=20000000", "--heldout_episodes=1000", "--network_precision=default",
+                             f"--logdir={folder}", "--seeds=3", "--checkpoint_buffer=false"]
+  r = _paper20m(EXTRA="--obs_norm=true", TAG="obsnorm")  # the plain form keeps its folder
+  assert r.stdout.splitlines()[0] == "runs/paper20m_tactile_true_obsnorm" and "--seeds" not in r.stdout
+
+
+def test_gpu_paper20m_refuses_a_bad_seed_count_or_portable_value_in_one_line():
+  for env, says in (({"SEEDS": "0"}, "SEEDS=0: a whole number of seeds, 1 or more"),
+                    ({"SEEDS": "two"}, "SEEDS=two: a whole number of seeds, 1 or more"),
+                    ({"PORTABLE": "yes"}, "PORTABLE=yes: 0 or 1"),
+                    ({"EXTRA": "--obs_norm=true"}, "needs a TAG")):
+    r = _paper20m(**env)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and says in r.stderr, (env, r.stderr)
