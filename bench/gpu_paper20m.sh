@@ -37,8 +37,9 @@ cd "$(dirname "$0")/.."
 # files of 16 MiB at most). To go on in a later session, on a fresh machine:
 #   mkdir -p runs && cat <files_at>/run.tar.gz* | tar -xzf - -C runs
 #   carry: [".whl", "runs/<DIR's name>"];  command: the same, with the same TACTILE, SEEDS, PORTABLE
-# (the carried tree holds 64 MiB: the wheels take 38 MB and the tracked files without results/
-# about 8.4 MB, so delete results/ from the checkout for the call). Each resume refills the replay
+# (the carried tree holds 64 MiB: the wheels take 39 MB and the tracked files without results/
+# about 8.5 MB, so delete results/ from the checkout for the call, and carry at most about 19 MB
+# of run: 5 seeds). Each resume refills the replay
 # with the restored policy (not an exact resume; train.py says so).
 TACTILE=${TACTILE:-true} PRECISION=${PRECISION-default} ENDING_S=${ENDING_S:-90} EXTRA=${EXTRA:-} TAG=${TAG:-}
 SEEDS=${SEEDS:-1} PORTABLE=${PORTABLE:-0}
@@ -54,7 +55,7 @@ read -r -a EXTRA_ARGS <<< "$EXTRA"
 ARGS=(--preset=paper --tactile="$TACTILE" --num_envs=512 --total_steps=20000000 --heldout_episodes=1000
       --network_precision="$PRECISION" --logdir="$DIR" "${EXTRA_ARGS[@]}")
 # DRY_RUN=1: say the run folder and the command (before --resume and the time limit), nothing more.
-[[ -n ${DRY_RUN:-} ]] && { echo "$DIR"; echo "train.py ${ARGS[*]}"; exit 0; }
+[[ ${DRY_RUN:-0} == 1 ]] && { echo "$DIR"; echo "train.py ${ARGS[*]}"; exit 0; }
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 source bench/gpu_lib.sh
 # A completed checkpoint is a folder named by its step alone (orbax writes to STEP.orbax-checkpoint-
@@ -73,9 +74,8 @@ echo "wall-clock before this call: $PREV s" | tee -a "$LOG"
 run 120 python3 train.py "${ARGS[@]}" --time_limit_s=$(( PREV + $(left) - ENDING_S ))
 # A call brings back 8 files at most: a portable run's folder comes whole in run.tar.gz (its logs,
 # final.json and policies with it), so that its parts have the room.
-if (( PORTABLE )); then
-  bash bench/pack_run.sh "$DIR" "$OUT" 2>&1 | tee -a "$LOG"
-else
+# A pack that fails (no checkpoint yet, or too large) brings back the plain files instead.
+if ! (( PORTABLE )) || ! bash bench/pack_run.sh "$DIR" "$OUT" 2>&1 | tee -a "$LOG"; then
   for f in config.json train.csv eval.csv final.json; do [[ -f $DIR/$f ]] && cp "$DIR/$f" "$OUT/"; done
   tar -czf "$OUT/policies.tar.gz" -C "$DIR" $(cd "$DIR" && ls -d policy_* seed*/policy_* 2>/dev/null) 2>/dev/null
 fi

@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # pack_run.sh RUN_DIR OUT_DIR [PART]: packs a run folder so that it can be resumed on another
-# machine, into OUT_DIR/run.tar.gz, split into run.tar.gz.part-NN of PART bytes (split's sizes:
-# 15M by default) where it is larger, as a device call brings back files of 16 MiB at most.
+# machine, into OUT_DIR/run.tar.gz, split into run.tar.gz.part-NN of PART bytes (15M by default;
+# a size numfmt --from=iec reads: 15M, 2K, 1048576) where it is larger: a device call brings back
+# 8 files of 16 MiB at most, 64 MiB in all. A pack larger than MAX_BYTES (the environment's, 60M
+# by default: room for log.txt beside it) is refused, as such a call would bring it back in part.
+# GNU coreutils (numfmt, split, stat -c), as on the device and CI.
 # Packed: everything a resume reads, that is the newest complete checkpoint, checkpoints/best.json
 # (the selection and the wall-clock so far), config.json, the logs and the exported policies; left
 # behind: older checkpoints, an unfinished write (orbax's STEP.orbax-checkpoint-tmp-*) and the run
@@ -10,6 +13,10 @@
 set -euo pipefail
 (( $# >= 2 )) || { echo "usage: pack_run.sh RUN_DIR OUT_DIR [PART]" >&2; exit 2; }
 DIR=${1%/} OUT_DIR=$2 PART=${3:-15M}
+PART_BYTES=$(numfmt --from=iec "$PART" 2>/dev/null) && (( PART_BYTES > 0 )) \
+  || { echo "pack_run.sh: PART=$PART: a size such as 15M" >&2; exit 2; }
+MAX=$(numfmt --from=iec "${MAX_BYTES:-60M}" 2>/dev/null) \
+  || { echo "pack_run.sh: MAX_BYTES=$MAX_BYTES: a size such as 60M" >&2; exit 2; }
 NEWEST=$(ls "$DIR/checkpoints" 2>/dev/null | grep -x '[0-9][0-9]*' | sort -n | tail -1 || true)
 [[ -n $NEWEST ]] || { echo "pack_run.sh: $DIR holds no complete checkpoint" >&2; exit 2; }
 PARENT=$(dirname "$DIR") NAME=$(basename "$DIR")
@@ -23,7 +30,12 @@ mkdir -p "$OUT_DIR"
 rm -f "$OUT_DIR"/run.tar.gz "$OUT_DIR"/run.tar.gz.part-*
 tar -czf "$OUT_DIR/run.tar.gz" --no-recursion -C "$PARENT" -T "$LIST"
 BYTES=$(stat -c %s "$OUT_DIR/run.tar.gz")
-if (( BYTES > $(numfmt --from=iec "$PART") )); then
+if (( BYTES > MAX )); then
+  rm "$OUT_DIR/run.tar.gz"
+  echo "pack_run.sh: $DIR packs into $BYTES bytes, more than MAX_BYTES=${MAX_BYTES:-60M} (a device call brings back 64 MiB in all): fewer seeds per run" >&2
+  exit 2
+fi
+if (( BYTES > PART_BYTES )); then
   split -b "$PART" -d "$OUT_DIR/run.tar.gz" "$OUT_DIR/run.tar.gz.part-" && rm "$OUT_DIR/run.tar.gz"
 fi
 echo "packed $DIR (checkpoint $NEWEST) into $OUT_DIR: $BYTES bytes in $(ls "$OUT_DIR" | grep -c '^run\.tar\.gz') file(s)"

@@ -10,12 +10,16 @@ Each step is its own train.py process, one after another: (1) the run to --split
 replay in the checkpoint; (2) a copy of that folder whose checkpoint is written again without the
 replay and the envs' state, as --checkpoint_buffer=false writes it (--strip, its own process too:
 JAX must not hold the device while the runs do); (3) the original resumed exactly and (4) the
-copy resumed with its refill, both to --total_steps. Both continue from the same agent, the same
-key and the same schedule, and train.py's held-out episodes are drawn from the run's seed alone:
-the only difference is the replay (the restored policy's transitions, not the history) and the
-envs' restart. The paired difference (refilled - exact) of each seed's held-out success, with a
-t-interval over seeds, is the refill's cost in learning; the difference in training wall-clock
-is its cost in time (the refill, and the compile of its collect program).
+copy resumed with its refill, both to --total_steps. Both continue from the same agent, key,
+observation statistics and schedule, and train.py's held-out episodes are drawn from the run's
+seed alone (the same episodes for both). What differs is what a bufferless resume does: the
+replay holds the restored policy's transitions, not the history; the envs restart; and the
+refill's steps draw from the key and, with obs_norm, move the observation statistics. The
+paired difference (refilled - exact) of each seed's held-out success, with a t-interval over
+seeds, is its cost in learning; the last policy's is the measure, as a best-selected policy
+selected before the split is the same policy in both (how many seeds were selected after the
+split is reported). The difference in training wall-clock is the cost in time (the refill, and
+the compile of its collect program).
 """
 
 from __future__ import annotations
@@ -141,9 +145,10 @@ def main(_):
           for f in ("final.json", "eval.csv", "train.csv"):
             shutil.copy(os.path.join(dirs["refilled" if name == "refilled" else "exact"], f), kept)
     refill_note = [ln for ln in open(log).read().splitlines() if "refilling the replay" in ln]
-    if FLAGS.keep:
-      shutil.copy(log, FLAGS.keep)
   finally:
+    if FLAGS.keep and os.path.exists(log):  # also when a step failed: its reason is in there
+      os.makedirs(FLAGS.keep, exist_ok=True)
+      shutil.copy(log, FLAGS.keep)
     shutil.rmtree(work, ignore_errors=True)
   if not refill_note:
     raise SystemExit("refill_cost.py: the bufferless resume did not refill its replay (see train.py's output)")
@@ -162,6 +167,11 @@ def main(_):
     for i, s in enumerate(seeds):
       rows += [(bench, "", f"best_success_{h}ep_heldout_seed{i}_{name}", s["success_rate"]),
                (bench, "", f"last_success_{h}ep_heldout_seed{i}_{name}", s["last"]["success_rate"])]
+  for name in ("exact", "refilled"):
+    split_end = results["split"]["env_steps_per_seed"]  # whole chunks: at or past --split_steps
+    after = sum(s["selected_at_env_steps"] > split_end for s in per[name][0])
+    print(f"  {name}: {after} of {FLAGS.seeds} seeds' best policies selected after the split")
+    rows.append((bench, "", f"seeds_selected_after_split_{name}", after))
   for policy, get in (("last", lambda s: s["last"]["success_rate"]), ("best", lambda s: s["success_rate"])):
     mean, lo, hi = paired([get(s) for s in per["refilled"][0]], [get(s) for s in per["exact"][0]])
     print(f"  {policy} policy, refilled - exact: {mean:+.3f} (95% t-interval over {FLAGS.seeds} seeds "

@@ -319,10 +319,11 @@ def _from_dict(cls, d: Mapping[str, Any]):
 SCHEDULING_FIELDS = frozenset({"checkpoint_every", "keep_checkpoints", "time_limit_s", "devices", "update_unroll"})
 # Train fields that no traced program reads (they steer the Python loop, or only the start
 # state: `seed`), which the program store therefore leaves out of its keys, so that a resume with
-# a larger budget or another seed finds its programs (tests/test_program_store.py checks the
-# lowered chunk does not change with them).
+# a larger budget, another seed or a portable checkpoint finds its programs
+# (tests/test_program_store.py checks the lowered chunk does not change with them).
 UNTRACED_TRAIN_FIELDS = frozenset({"seed", "total_steps", "eval_every", "eval_episodes", "heldout_episodes",
-                                   "checkpoint_every", "keep_checkpoints", "time_limit_s", "select_on"})
+                                   "checkpoint_every", "keep_checkpoints", "checkpoint_buffer", "time_limit_s",
+                                   "select_on"})
 # The periodic evaluation's scores that TrainConfig.select_on may pick the exported policy by
 # (keys of training/evaluation.py's summary).
 SELECTION_METRICS = ("success_rate", "clean_success_rate")
@@ -360,8 +361,8 @@ class TrainConfig:
   """Include the replay buffer and the envs' state in checkpoints (needed for an exact resume).
   Without them a checkpoint holds the agent, the observation statistics and the counters: about
   3.3 MiB per seed for the paper preset (the replay alone is 360 MB per 1M transitions of the
-  40-D observation), small enough to move between machines. A resume then restarts the envs from
-  the run's first episodes and refills the replay with the restored policy before it learns again
+  40-D observation), small enough to move between machines. A resume then restarts the envs with new
+  episodes (Trainer.restart_envs) and refills the replay with the restored policy before it learns again
   (Trainer.refill; not counted in env steps, and it says so)."""
   time_limit_s: float = 0.0
   """Wall-clock budget of the run, compile included; when reached the run ends as if its step

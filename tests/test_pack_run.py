@@ -67,6 +67,21 @@ def test_a_large_run_comes_in_parts_that_join_to_the_whole(tmp_path):
   assert members["r/checkpoints/7/state/leaves"] == payload
 
 
+def test_a_bad_part_size_or_a_pack_past_the_calls_limit_is_refused_in_one_line(tmp_path):
+  run = tmp_path / "r"
+  _write(run / "checkpoints" / "7" / "state" / "leaves", os.urandom(5000))
+  for part in ("15MB", "2KiB", "0", "lots"):  # sizes numfmt does not read as bytes, or none
+    r = _pack(run, tmp_path / "out", part)
+    assert r.returncode == 2 and r.stderr.strip() == f"pack_run.sh: PART={part}: a size such as 15M", r.stderr
+  r = subprocess.run(["bash", PACK, str(run), str(tmp_path / "out")], capture_output=True, text=True,
+                     env={**os.environ, "MAX_BYTES": "4K"})
+  assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "more than MAX_BYTES=4K" in r.stderr
+  assert os.listdir(tmp_path / "out") == []  # nothing half-made comes back
+  r = _pack(str(run) + "/", tmp_path / "out2")  # a trailing slash names the same folder
+  assert r.returncode == 0, r.stderr
+  assert "r/checkpoints/7/state/leaves" in _members(tmp_path / "out2")[1]
+
+
 def test_a_folder_without_a_complete_checkpoint_is_refused_in_one_line(tmp_path):
   run = tmp_path / "r"
   _write(run / "checkpoints" / "5.orbax-checkpoint-tmp-1" / "x")
@@ -76,8 +91,10 @@ def test_a_folder_without_a_complete_checkpoint_is_refused_in_one_line(tmp_path)
 
 
 def _paper20m(**env):
+  settings = ("TACTILE", "PRECISION", "ENDING_S", "EXTRA", "TAG", "SEEDS", "PORTABLE", "DRY_RUN")
+  clean = {k: v for k, v in os.environ.items() if k not in settings}  # none inherited from the caller
   return subprocess.run(["bash", os.path.join(ROOT, "bench", "gpu_paper20m.sh")], capture_output=True, text=True,
-                        env={**os.environ, "DRY_RUN": "1", **env})
+                        env={**clean, "DRY_RUN": "1", **env})
 
 
 def test_gpu_paper20m_names_a_portable_several_seed_run_apart_and_asks_for_its_checkpoints():

@@ -205,7 +205,8 @@ def test_the_fields_left_out_of_the_key_do_not_change_the_chunk():
 
   cfg = tiny_config()
   changed = {"seed": 7, "total_steps": 12_345, "eval_every": 999, "eval_episodes": 9, "heldout_episodes": 33,
-             "checkpoint_every": 77, "keep_checkpoints": 5, "time_limit_s": 11.0, "select_on": "clean_success_rate"}
+             "checkpoint_every": 77, "keep_checkpoints": 5, "checkpoint_buffer": False, "time_limit_s": 11.0,
+             "select_on": "clean_success_rate"}
   assert set(changed) == set(UNTRACED_TRAIN_FIELDS)
   other = preset("cpu", env=cfg.env.to_dict(), agent=cfg.agent.to_dict() if hasattr(cfg.agent, "to_dict") else
                  dataclasses.asdict(cfg.agent), train={**dataclasses.asdict(cfg.train), **changed})

@@ -187,7 +187,16 @@ def test_a_bufferless_checkpoint_resumes_with_a_refilled_replay_and_says_so(tmp_
   assert len(meta["manifest"]) == len(jax.tree.leaves(fresh)) - n_left_out
   assert int(ts.env_steps) == 100 and int(np.max(ts.buffer.size)) == 0  # the fresh state's empty replay
   for a, b in zip(jax.tree.leaves(ts.env_state), jax.tree.leaves(fresh.env_state)):
-    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))  # the envs back at their first episodes
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))  # the template's: the run's first episodes
+  # ... which the resume draws anew, each resume point its own (not the run's first episodes again)
+  restarted, again = tr.restart_envs(ts, 100), tr.restart_envs(ts, 100)
+  assert jax.tree.map(np.shape, restarted.env_state) == jax.tree.map(np.shape, fresh.env_state)
+  assert not np.allclose(np.asarray(restarted.env_state.obs), np.asarray(fresh.env_state.obs))
+  assert not np.allclose(np.asarray(tr.restart_envs(ts, 200).env_state.obs), np.asarray(restarted.env_state.obs))
+  for a, b in zip(jax.tree.leaves(restarted.env_state), jax.tree.leaves(again.env_state)):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+  for a, b in zip(jax.tree.leaves(restarted.agent), jax.tree.leaves(ts.agent)):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))  # only the envs
   before = jax.device_get((tr.policy_params(ts), ts.env_steps, ts.iteration, ts.agent.updates))
   assert tr.refill_chunks(100) == 1 and tr.refill_chunks(101) == 2 and tr.refill_chunks(10**6) == 10  # 1000 fill
   filled, collected = tr.refill(ts)
@@ -201,7 +210,7 @@ def test_a_bufferless_checkpoint_resumes_with_a_refilled_replay_and_says_so(tmp_
   out = capsys.readouterr().out
   assert "resumed from checkpoint at 100 env steps" in out
   assert ("resumed without its replay and env state (saved with --checkpoint_buffer=false): the envs restart "
-          "from their first episodes; refilling the replay with 100 transitions") in out
+          "with new episodes; refilling the replay with 100 transitions") in out
   with open(os.path.join(d, "train.csv")) as f:
     assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100, 200, 300]
 
@@ -439,3 +448,31 @@ def test_refill_costs_strip_rewrites_a_checkpoint_as_a_bufferless_run_writes_it(
   assert int(np.sum(after.buffer.size)) == 0 and int(np.sum(before.buffer.size)) > 0
   with pytest.raises(SystemExit, match="already leaves out"):
     refill_cost.strip(d)
+
+
+@pytest.mark.slow
+def test_a_bufferless_checkpoint_that_kept_the_envs_state_resumes_from_it(full_run, tmp_path, capsys):
+  """A checkpoint that left out the replay alone (as bufferless checkpoints were written before
+  the envs' state was left out too) restores the envs where they were, refills, and says so
+  without claiming a restart: the checkpoint's own list of what it left out decides."""
+  d_full, _ = full_run
+  d = str(tmp_path / "older")
+  shutil.copytree(d_full, d)
+  ckpt = os.path.join(d, "checkpoints")
+  cfg = tiny_config()
+  fresh = Trainer(cfg, CaptureEnv(cfg.env)).init()
+  saved, _ = checkpoint.restore(ckpt, fresh)
+  for step in checkpoint.complete_steps(ckpt):
+    shutil.rmtree(os.path.join(ckpt, str(step)))
+  checkpoint.save(ckpt, 300, saved, cfg.to_dict(), exclude=("buffer",))
+  restored, meta = checkpoint.restore(ckpt, fresh)
+  assert meta["exclude"] == ["buffer"] and int(np.sum(restored.buffer.size)) == 0
+  for a, b in zip(jax.tree.leaves(restored.env_state), jax.tree.leaves(saved.env_state)):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+  capsys.readouterr()
+  runner.train(tiny_config(total_steps=400), d, resume=True, progress=True)
+  out = capsys.readouterr().out
+  assert ("resumed without its replay (saved with --checkpoint_buffer=false): refilling the replay with "
+          "300 transitions") in out and "restart" not in out
+  with open(os.path.join(d, "train.csv")) as f:
+    assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100, 200, 300, 400]

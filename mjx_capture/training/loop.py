@@ -42,7 +42,7 @@ RESUMABLE_CHANGES = SCHEDULING_FIELDS | {"total_steps", "eval_every", "eval_epis
 # What a checkpoint leaves out with TrainConfig.checkpoint_buffer=False. Without its replay a resume
 # refills it, stepping the envs for as many transitions first, so their saved state (most of what
 # is left: 5.5 of 8.8 MiB per seed for the paper preset at 512 envs) would only set where that
-# refill starts: it stays out too, and the envs restart from the run's first episodes.
+# refill starts: it stays out too, and the envs restart with new episodes (Trainer.restart_envs).
 PORTABLE_EXCLUDE = ("buffer", "env_state")
 
 
@@ -175,9 +175,11 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
     refill = trainer.refill_chunks(start_steps) * tc.steps_per_chunk
     restart = "env_state" in saved_without  # bufferless checkpoints written before the envs' state was left out hold it
     prog.note(f"resumed without its replay{' and env state' if restart else ''} (saved with "
-              f"--checkpoint_buffer=false): {'the envs restart from their first episodes; ' if restart else ''}"
+              f"--checkpoint_buffer=false): {'the envs restart with new episodes; ' if restart else ''}"
               f"refilling the replay with {refill:,} transitions of the restored policy, no updates, "
               "not counted in env steps; not an exact resume")
+    if restart:
+      ts = trainer.restart_envs(ts, start_steps)
     ts, _ = trainer.refill(ts)
   if not resume:  # a folder whose earlier run never reached a checkpoint: its logs start anew
     for name in ("train.csv", "eval.csv", "final.json"):

@@ -315,6 +315,15 @@ class Trainer:
     self.memory_warning = memory.check(self)
     return seed_keys(self.cfg.train.seed, self.seeds) if key is None else key
 
+  def restart_envs(self, ts: TrainerState, salt: int) -> TrainerState:
+    """`ts` with its envs' state built anew from the start keys folded with `salt`, for a resume
+    whose checkpoint left that state out: the restored template's envs would replay the run's
+    first episodes, with the same random draws, at every such resume; with the resume's step
+    count as `salt` each resume point draws its own. The start state's program (init's), so
+    nothing new is compiled."""
+    keys, fold = seed_keys(self.cfg.train.seed, self.seeds), lambda k: jax.random.fold_in(k, salt)
+    return ts.replace(env_state=self.init(fold(keys) if self.seeds == 1 else jax.vmap(fold)(keys)).env_state)
+
   def init_ahead(self, key: Optional[jax.Array] = None) -> tuple[TrainerState, Future]:
     """`init`, split for a start: the state's shapes and shardings now, and the state itself in
     a future. The program is traced and lowered here, in the caller's thread, and compiled and
