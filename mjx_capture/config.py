@@ -361,9 +361,9 @@ class TrainConfig:
   """Include the replay buffer and the envs' state in checkpoints (needed for an exact resume).
   Without them a checkpoint holds the agent, the observation statistics and the counters: about
   3.3 MiB per seed for the paper preset (the replay alone is 360 MB per 1M transitions of the
-  40-D observation), small enough to move between machines. A resume then restarts the envs with new
-  episodes (Trainer.restart_envs) and refills the replay with the restored policy before it learns again
-  (Trainer.refill; not counted in env steps, and it says so)."""
+  40-D observation), small enough to move between machines. A resume then restarts the envs
+  with new episodes (Trainer.restart_envs) and refills the replay with the restored policy before
+  it learns again (Trainer.refill; not counted in env steps, and it says so)."""
   time_limit_s: float = 0.0
   """Wall-clock budget of the run, compile included; when reached the run ends as if its step
   budget were spent (final evaluation, export, checkpoint). 0 = no limit."""

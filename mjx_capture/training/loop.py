@@ -173,7 +173,7 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
   startup.mark("programs")
   if resume and bufferless:  # after prepare, which traces the chunk first (from empty trace caches)
     refill = trainer.refill_chunks(start_steps) * tc.steps_per_chunk
-    restart = "env_state" in saved_without  # bufferless checkpoints written before the envs' state was left out hold it
+    restart = "env_state" in saved_without  # older bufferless checkpoints hold the envs' state
     prog.note(f"resumed without its replay{' and env state' if restart else ''} (saved with "
               f"--checkpoint_buffer=false): {'the envs restart with new episodes; ' if restart else ''}"
               f"refilling the replay with {refill:,} transitions of the restored policy, no updates, "
