@@ -30,28 +30,31 @@ cd "$(dirname "$0")/.."
 # naming the run folder apart (runs/paper20m_tactile_true_TAG); EXTRA without TAG is refused
 # (before the wheels are installed), so that other flags never continue the plain run's folder.
 # SEEDS=N trains N seeds in one program (train.py --seeds). PORTABLE=1: a run that outlives its
-# machine and its session. Its checkpoints leave out the replay and the envs' state
-# (--checkpoint_buffer=false: about 3.3 MiB per seed, where the replay alone is 360 MB), and each
-# call packs the run folder with its newest checkpoint alone into $OUT/run.tar.gz
-# (bench/pack_run.sh: split into run.tar.gz.part-* of 15 MiB where larger, as a call brings back
-# files of 16 MiB at most). To go on in a later session, on a fresh machine:
+# machine and its session. It keeps full checkpoints where it trains, so that the calls on one warm
+# machine resume exactly, and each call packs the run folder with a stripped copy of its newest
+# checkpoint into $OUT/run.tar.gz (bench/pack_run.sh with STRIP=1: without the replay and the envs'
+# state, about 3.3 MiB per seed where the replay alone is 360 MB; split into run.tar.gz.part-* of
+# 15 MiB where larger, as a call brings back files of 16 MiB at most). To go on in a later session,
+# on a fresh machine:
 #   mkdir -p runs && cat <files_at>/run.tar.gz* | tar -xzf - -C runs
 #   carry: [".whl", "runs/<DIR's name>"];  command: the same, with the same TACTILE, SEEDS, PORTABLE
 # (the carried tree holds 64 MiB: the wheels take 39 MB and the tracked files without results/
 # about 8.5 MB, so delete results/ from the checkout for the call, and carry at most about 19 MB
-# of run: 5 seeds). Each resume refills the replay
-# with the restored policy (not an exact resume; train.py says so).
-TACTILE=${TACTILE:-true} PRECISION=${PRECISION-default} ENDING_S=${ENDING_S:-90} EXTRA=${EXTRA:-} TAG=${TAG:-}
+# of run: 5 seeds). The first resume of a session refills the replay with the restored policy (not
+# an exact resume; train.py says so, and bench/refill_cost.py measures what it costs); the next
+# calls on that machine resume exactly from the full checkpoints written since. The strip's own
+# process (imports, the start state from JAX's cache, the restore) is why ENDING_S is larger.
+TACTILE=${TACTILE:-true} PRECISION=${PRECISION-default} EXTRA=${EXTRA:-} TAG=${TAG:-}
 SEEDS=${SEEDS:-1} PORTABLE=${PORTABLE:-0}
 [[ -n $EXTRA && -z $TAG ]] && { echo "EXTRA=\"$EXTRA\" needs a TAG (the run folder's name)" >&2; exit 2; }
 [[ $SEEDS =~ ^[1-9][0-9]*$ ]] || { echo "SEEDS=$SEEDS: a whole number of seeds, 1 or more" >&2; exit 2; }
 [[ $PORTABLE == 0 || $PORTABLE == 1 ]] || { echo "PORTABLE=$PORTABLE: 0 or 1" >&2; exit 2; }
+ENDING_S=${ENDING_S:-$(( PORTABLE ? 120 : 90 ))}
 DIR=runs/paper20m_tactile_$TACTILE${TAG:+_$TAG}
 (( SEEDS > 1 )) && DIR+=_seeds$SEEDS
 (( PORTABLE )) && DIR+=_portable
 read -r -a EXTRA_ARGS <<< "$EXTRA"
 (( SEEDS > 1 )) && EXTRA_ARGS+=(--seeds="$SEEDS")
-(( PORTABLE )) && EXTRA_ARGS+=(--checkpoint_buffer=false)
 ARGS=(--preset=paper --tactile="$TACTILE" --num_envs=512 --total_steps=20000000 --heldout_episodes=1000
       --network_precision="$PRECISION" --logdir="$DIR" "${EXTRA_ARGS[@]}")
 # DRY_RUN=1: say the run folder and the command (before --resume and the time limit), nothing more.
@@ -75,7 +78,7 @@ run 120 python3 train.py "${ARGS[@]}" --time_limit_s=$(( PREV + $(left) - ENDING
 # A call brings back 8 files at most: a portable run's folder comes whole in run.tar.gz (its logs,
 # final.json and policies with it), so that its parts have the room.
 # A pack that fails (no checkpoint yet, or too large) brings back the plain files instead.
-if ! (( PORTABLE )) || ! bash bench/pack_run.sh "$DIR" "$OUT" 2>&1 | tee -a "$LOG"; then
+if ! (( PORTABLE )) || ! STRIP=1 bash bench/pack_run.sh "$DIR" "$OUT" 2>&1 | { filt || true; } | tee -a "$LOG"; then
   for f in config.json train.csv eval.csv final.json; do [[ -f $DIR/$f ]] && cp "$DIR/$f" "$OUT/"; done
   tar -czf "$OUT/policies.tar.gz" -C "$DIR" $(cd "$DIR" && ls -d policy_* seed*/policy_* 2>/dev/null) 2>/dev/null
 fi

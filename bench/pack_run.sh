@@ -8,8 +8,12 @@
 # Packed: everything a resume reads, that is the newest complete checkpoint, checkpoints/best.json
 # (the selection and the wall-clock so far), config.json, the logs and the exported policies; left
 # behind: older checkpoints, an unfinished write (orbax's STEP.orbax-checkpoint-tmp-*) and the run
-# lock. Meant for runs whose checkpoints leave the replay out (--checkpoint_buffer=false); unpack
-# with `mkdir -p runs && cat OUT_DIR/run.tar.gz* | tar -xzf - -C runs`.
+# lock. With STRIP=1 a run that keeps full checkpoints (its replay, 360 MB per seed of the paper
+# preset) is packed portable: a copy of those files is staged in TMPDIR and its checkpoint written
+# again without the replay and the envs' state (bench/strip_run.py, run by $PYTHON, python3 by
+# default), as --checkpoint_buffer=false writes it; the run folder itself is left as it was, to
+# resume exactly on this machine. Without STRIP the files are packed as they are (a run written with
+# --checkpoint_buffer=false). Unpack with `mkdir -p runs && cat OUT_DIR/run.tar.gz* | tar -xzf - -C runs`.
 set -euo pipefail
 (( $# >= 2 )) || { echo "usage: pack_run.sh RUN_DIR OUT_DIR [PART]" >&2; exit 2; }
 DIR=${1%/} OUT_DIR=$2 PART=${3:-15M}
@@ -17,17 +21,31 @@ PART_BYTES=$(numfmt --from=iec "$PART" 2>/dev/null) && (( PART_BYTES > 0 )) \
   || { echo "pack_run.sh: PART=$PART: a size such as 15M" >&2; exit 2; }
 MAX=$(numfmt --from=iec "${MAX_BYTES:-60M}" 2>/dev/null) \
   || { echo "pack_run.sh: MAX_BYTES=$MAX_BYTES: a size such as 60M" >&2; exit 2; }
+STRIP=${STRIP:-0}
+[[ $STRIP == 0 || $STRIP == 1 ]] || { echo "pack_run.sh: STRIP=$STRIP: 0 or 1" >&2; exit 2; }
 NEWEST=$(ls "$DIR/checkpoints" 2>/dev/null | grep -x '[0-9][0-9]*' | sort -n | tail -1 || true)
 [[ -n $NEWEST ]] || { echo "pack_run.sh: $DIR holds no complete checkpoint" >&2; exit 2; }
 PARENT=$(dirname "$DIR") NAME=$(basename "$DIR")
-LIST=$(mktemp); trap 'rm -f "$LIST"' EXIT
-( cd "$PARENT"
-  find "$NAME" -path "$NAME/checkpoints" -prune -o ! -name .lock -print
-  echo "$NAME/checkpoints"
-  find "$NAME/checkpoints/$NEWEST"
-  [[ -f $NAME/checkpoints/best.json ]] && echo "$NAME/checkpoints/best.json" || true ) > "$LIST"
+LIST=$(mktemp) STAGE=""; trap 'rm -f "$LIST"; [[ -z $STAGE ]] || rm -rf "$STAGE"' EXIT
+# list_files: what is packed of $PARENT/$NAME, into $LIST.
+list_files() {
+  ( cd "$PARENT"
+    find "$NAME" -path "$NAME/checkpoints" -prune -o ! -name .lock -print
+    echo "$NAME/checkpoints"
+    find "$NAME/checkpoints/$NEWEST"
+    [[ -f $NAME/checkpoints/best.json ]] && echo "$NAME/checkpoints/best.json" || true ) > "$LIST"
+}
+list_files
 mkdir -p "$OUT_DIR"
 rm -f "$OUT_DIR"/run.tar.gz "$OUT_DIR"/run.tar.gz.part-*
+if (( STRIP )); then  # the checkpoint's files change names when written again: listed anew
+  STAGE=$(mktemp -d)
+  tar -c --no-recursion -C "$PARENT" -T "$LIST" | tar -x -C "$STAGE"
+  "${PYTHON:-python3}" "$(dirname "$0")/strip_run.py" --run="$STAGE/$NAME" \
+    || { echo "pack_run.sh: the checkpoint of $DIR could not be stripped (above)" >&2; exit 2; }
+  PARENT=$STAGE
+  list_files
+fi
 tar -czf "$OUT_DIR/run.tar.gz" --no-recursion -C "$PARENT" -T "$LIST"
 BYTES=$(stat -c %s "$OUT_DIR/run.tar.gz")
 if (( BYTES > MAX )); then
@@ -38,4 +56,4 @@ fi
 if (( BYTES > PART_BYTES )); then
   split -b "$PART" -d "$OUT_DIR/run.tar.gz" "$OUT_DIR/run.tar.gz.part-" && rm "$OUT_DIR/run.tar.gz"
 fi
-echo "packed $DIR (checkpoint $NEWEST) into $OUT_DIR: $BYTES bytes in $(ls "$OUT_DIR" | grep -c '^run\.tar\.gz') file(s)"
+echo "packed $DIR (checkpoint $NEWEST$( (( STRIP )) && echo ", stripped")) into $OUT_DIR: $BYTES bytes in $(ls "$OUT_DIR" | grep -c '^run\.tar\.gz') file(s)"

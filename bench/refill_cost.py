@@ -8,8 +8,8 @@ side by side, held-out success at the end, paired seed by seed.
 
 Each step is its own train.py process, one after another: (1) the run to --split_steps with its
 replay in the checkpoint; (2) a copy of that folder whose checkpoint is written again without the
-replay and the envs' state, as --checkpoint_buffer=false writes it (--strip, its own process too:
-JAX must not hold the device while the runs do); (3) the original resumed exactly and (4) the
+replay and the envs' state, as --checkpoint_buffer=false writes it (bench/strip_run.py, its own
+process too: JAX must not hold the device while the runs do); (3) the original resumed exactly and (4) the
 copy resumed with its refill, both to --total_steps. Both continue from the same agent, key,
 observation statistics and schedule, and train.py's held-out episodes are drawn from the run's
 seed alone (the same episodes for both). What differs is what a bufferless resume does: the
@@ -54,36 +54,6 @@ def _define_flags():
                       "KEEP/{split,exact,refilled}/, and the runs' output into KEEP/children.log ('' = keep "
                       "nothing: the run folders are temporary).")
   flags.DEFINE_string("out", "", "Also append rows to this results.csv ('' = print only).")
-  flags.DEFINE_string("strip", "", "Internal: write RUN_DIR's newest checkpoint again without its replay and "
-                      "envs' state, and its config.json with checkpoint_buffer=false, then exit.")
-
-
-def strip(logdir: str) -> int:
-  """Rewrites `logdir`'s newest checkpoint as --checkpoint_buffer=false would have written it;
-  returns its step."""
-  from mjx_capture.config import RunConfig
-  from mjx_capture.task.env import CaptureEnv
-  from mjx_capture.training import checkpoint
-  from mjx_capture.training.loop import PORTABLE_EXCLUDE
-  from mjx_capture.training.trainer import Trainer
-
-  path = os.path.join(logdir, "config.json")
-  with open(path) as f:
-    saved = json.load(f)
-  saved["train"]["checkpoint_buffer"] = False
-  cfg = RunConfig.from_dict(saved)
-  ckpt = os.path.join(logdir, "checkpoints")
-  step = checkpoint.latest_step(ckpt)
-  if step is None:
-    raise SystemExit(f"refill_cost.py: {logdir} holds no complete checkpoint")
-  ts, meta = checkpoint.restore(ckpt, Trainer(cfg, CaptureEnv(cfg.env)).init())
-  if meta.get("exclude"):
-    raise SystemExit(f"refill_cost.py: checkpoint {step} in {logdir} already leaves out {meta['exclude']}")
-  shutil.rmtree(os.path.join(ckpt, str(step)))
-  checkpoint.save(ckpt, step, ts, cfg.to_dict(), exclude=PORTABLE_EXCLUDE)
-  with open(path, "w") as f:
-    json.dump(cfg.to_dict(), f, indent=2, sort_keys=True)
-  return step
 
 
 def child(args: list[str], log_path: str) -> None:
@@ -113,9 +83,6 @@ def paired(refilled: list[float], exact: list[float]) -> tuple[float, float, flo
 
 
 def main(_):
-  if FLAGS.strip:
-    print(f"checkpoint {strip(FLAGS.strip)} of {FLAGS.strip} written without its replay and envs' state")
-    return
   if FLAGS.split_steps >= FLAGS.total_steps:
     raise SystemExit(f"refill_cost.py: --split_steps={FLAGS.split_steps} must be below "
                      f"--total_steps={FLAGS.total_steps}")
@@ -128,7 +95,7 @@ def main(_):
       "--progress=true", *FLAGS.extra, *more]  # into the log: its notes say what each resume did
   steps = [("split", lambda: child(train(dirs["exact"], f"--total_steps={FLAGS.split_steps}"), log)),
            ("copy", lambda: shutil.copytree(dirs["exact"], dirs["refilled"])),
-           ("strip", lambda: child([os.path.abspath(__file__), f"--strip={dirs['refilled']}"], log)),
+           ("strip", lambda: child([os.path.join(ROOT, "bench", "strip_run.py"), f"--run={dirs['refilled']}"], log)),
            ("exact", lambda: child(train(dirs["exact"], f"--total_steps={FLAGS.total_steps}", "--resume"), log)),
            ("refilled", lambda: child(train(dirs["refilled"], f"--total_steps={FLAGS.total_steps}", "--resume",
                                             "--checkpoint_buffer=false"), log))]
@@ -138,12 +105,13 @@ def main(_):
       print(f"[{time.perf_counter() - t0:7.1f} s] {i + 1}/{len(steps)} {name}", flush=True)
       run()
       if name in ("split", "exact", "refilled"):
-        results[name] = final(dirs["refilled" if name == "refilled" else "exact"])
+        folder = dirs["refilled" if name == "refilled" else "exact"]  # the split run is the exact one's start
+        results[name] = final(folder)
         if FLAGS.keep:
           kept = os.path.join(FLAGS.keep, name)
           os.makedirs(kept, exist_ok=True)
           for f in ("final.json", "eval.csv", "train.csv"):
-            shutil.copy(os.path.join(dirs["refilled" if name == "refilled" else "exact"], f), kept)
+            shutil.copy(os.path.join(folder, f), kept)
     refill_note = [ln for ln in open(log).read().splitlines() if "refilling the replay" in ln]
   finally:
     if FLAGS.keep and os.path.exists(log):  # also when a step failed: its reason is in there
@@ -161,7 +129,7 @@ def main(_):
           (bench, "", "refilled_minus_exact_train_wall_s", round(per["refilled"][1] - per["exact"][1], 1))]
   print(f"held-out success on {h} episodes per seed (best-selected / last policy):")
   for name, (seeds, _) in per.items():
-    at = FLAGS.split_steps if name == "split" else FLAGS.total_steps
+    at = results[name]["env_steps_per_seed"]  # where it ended: whole chunks, at or past the steps asked for
     print(f"  {name:>8} at {at:,} steps: " + "  ".join(
         f"{s['success_rate']:.3f} / {s['last']['success_rate']:.3f}" for s in seeds))
     for i, s in enumerate(seeds):

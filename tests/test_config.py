@@ -163,9 +163,11 @@ def test_scheduling_fields_name_train_fields_that_resume_and_pool_may_change():
   fields = {f.name for f in dataclasses.fields(TrainConfig)}
   assert SCHEDULING_FIELDS == {"checkpoint_every", "keep_checkpoints", "time_limit_s", "devices", "update_unroll"}
   assert SCHEDULING_FIELDS <= fields and RESUMABLE_CHANGES <= fields and set(POOL_MAY_DIFFER) <= fields
-  # beyond the schedule, a resume may change the budget and the evaluations; pooled programs
+  # beyond the schedule, a resume may change the budget, the evaluations and what its checkpoints
+  # hold (training/portable.py); pooled programs
   # their share of the arms and whether checkpoints hold the buffer
-  assert RESUMABLE_CHANGES - SCHEDULING_FIELDS == {"total_steps", "eval_every", "eval_episodes", "heldout_episodes"}
+  assert RESUMABLE_CHANGES - SCHEDULING_FIELDS == {"total_steps", "eval_every", "eval_episodes", "heldout_episodes",
+                                                   "checkpoint_buffer"}
   assert set(POOL_MAY_DIFFER) - SCHEDULING_FIELDS == {"seeds", "blind_touch_seeds", "checkpoint_buffer"}
   assert len(POOL_MAY_DIFFER) == len(set(POOL_MAY_DIFFER))
 

@@ -7,6 +7,7 @@ run resumes: tests/test_training.py.)"""
 import io
 import os
 import subprocess
+import sys
 import tarfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -82,6 +83,25 @@ def test_a_bad_part_size_or_a_pack_past_the_calls_limit_is_refused_in_one_line(t
   assert "r/checkpoints/7/state/leaves" in _members(tmp_path / "out2")[1]
 
 
+def test_a_bad_strip_value_or_a_checkpoint_that_cannot_be_stripped_is_refused_in_one_line(tmp_path):
+  """STRIP=1 stages a copy and rewrites its checkpoint (bench/strip_run.py: a real one in
+  tests/test_training.py); a folder that is no run (no config.json) is refused, the strip's own
+  line above pack_run.sh's, and nothing comes back."""
+  run = tmp_path / "r"
+  _write(run / "checkpoints" / "7" / "state" / "leaves")
+  r = subprocess.run(["bash", PACK, str(run), str(tmp_path / "out")], capture_output=True, text=True,
+                     env={**os.environ, "STRIP": "yes"})
+  assert r.returncode == 2 and r.stderr.strip() == "pack_run.sh: STRIP=yes: 0 or 1", r.stderr
+  r = subprocess.run(["bash", PACK, str(run), str(tmp_path / "out")], capture_output=True, text=True,
+                     env={**os.environ, "STRIP": "1", "PYTHON": sys.executable})
+  lines = r.stderr.strip().splitlines()
+  assert r.returncode == 2 and len(lines) == 2, r.stderr
+  assert lines[0].startswith("strip_run.py: error: ") and "config.json cannot be read as a run config" in lines[0]
+  assert lines[1] == f"pack_run.sh: the checkpoint of {run} could not be stripped (above)"
+  assert os.listdir(tmp_path / "out") == []
+  assert os.listdir(run / "checkpoints" / "7" / "state") == ["leaves"]  # the run folder as it was
+
+
 def test_a_folder_without_a_complete_checkpoint_is_refused_in_one_line(tmp_path):
   run = tmp_path / "r"
   _write(run / "checkpoints" / "5.orbax-checkpoint-tmp-1" / "x")
@@ -97,14 +117,16 @@ def _paper20m(**env):
                         env={**clean, "DRY_RUN": "1", **env})
 
 
-def test_gpu_paper20m_names_a_portable_several_seed_run_apart_and_asks_for_its_checkpoints():
+def test_gpu_paper20m_names_a_portable_several_seed_run_apart_and_keeps_full_checkpoints_on_the_machine():
+  """A portable run trains with full checkpoints (exact resumes on the warm machine); only the copy
+  each call packs is stripped (STRIP=1, below)."""
   r = _paper20m(TACTILE="false", SEEDS="3", PORTABLE="1")
   assert r.returncode == 0, r.stderr
   folder, command = r.stdout.strip().splitlines()
   assert folder == "runs/paper20m_tactile_false_seeds3_portable"
   assert command.split() == ["train.py", "--preset=paper", "--tactile=false", "--num_envs=512",
                              "--total_steps=20000000", "--heldout_episodes=1000", "--network_precision=default",
-                             f"--logdir={folder}", "--seeds=3", "--checkpoint_buffer=false"]
+                             f"--logdir={folder}", "--seeds=3"]
   r = _paper20m(EXTRA="--obs_norm=true", TAG="obsnorm")  # the plain form keeps its folder
   assert r.stdout.splitlines()[0] == "runs/paper20m_tactile_true_obsnorm" and "--seeds" not in r.stdout
 

@@ -423,31 +423,50 @@ def test_a_run_that_cannot_fit_is_refused_before_allocation():
 
 
 @pytest.mark.slow
-def test_refill_costs_strip_rewrites_a_checkpoint_as_a_bufferless_run_writes_it(full_run, tmp_path):
-  """bench/refill_cost.py's --strip: the tiny run's newest checkpoint (with its replay) written
-  again without the replay and the envs' state, its config.json saying so, and the agent's arrays
-  unchanged; a checkpoint that already leaves them out is refused."""
-  from bench import refill_cost
+def test_a_run_with_full_checkpoints_moves_as_a_stripped_copy_and_refills_once(full_run, tmp_path, capsys):
+  """A portable run (bench/gpu_paper20m.sh PORTABLE=1) keeps full checkpoints where it trains and
+  ships a stripped copy: bench/pack_run.sh with STRIP=1 packs the newest checkpoint written again
+  without the replay and the envs' state (bench/strip_run.py, training/portable.py), the agent's
+  arrays unchanged, and leaves the run folder as it was. Unpacked elsewhere, the copy resumes with
+  the run's own flags (checkpoint_buffer=True): it refills once, and its next checkpoint is full
+  again, for exact resumes on its new machine."""
+  from mjx_capture.training import portable
   from mjx_capture.training.loop import PORTABLE_EXCLUDE
 
   d_full, _ = full_run
-  d = str(tmp_path / "stripped")
-  shutil.copytree(d_full, d)
+  src = str(tmp_path / "runs" / "kept")
+  shutil.copytree(d_full, src)
   cfg = tiny_config()
   fresh = Trainer(cfg, CaptureEnv(cfg.env)).init()
-  before, meta = checkpoint.restore(os.path.join(d, "checkpoints"), fresh)
-  assert meta["exclude"] == []
-  assert refill_cost.strip(d) == 300
-  with open(os.path.join(d, "config.json")) as f:
-    assert json.load(f)["train"]["checkpoint_buffer"] is False
+  before, meta = checkpoint.restore(os.path.join(src, "checkpoints"), fresh)
+  assert meta["exclude"] == [] and int(np.sum(before.buffer.size)) > 0
+  listing = sorted(os.path.relpath(os.path.join(r, f), src) for r, _, fs in os.walk(src) for f in fs)
+  r = subprocess.run(["bash", os.path.join(ROOT, "bench", "pack_run.sh"), src, str(tmp_path / "packed")],
+                     capture_output=True, text=True, env={**os.environ, "STRIP": "1", "PYTHON": sys.executable})
+  assert r.returncode == 0, r.stderr
+  assert "checkpoint 300 of" in r.stdout and "written without its replay and envs' state" in r.stdout
+  assert "(checkpoint 300, stripped)" in r.stdout
+  assert sorted(os.path.relpath(os.path.join(r, f), src) for r, _, fs in os.walk(src) for f in fs) == listing
+  assert checkpoint.restore(os.path.join(src, "checkpoints"), fresh)[1]["exclude"] == []  # the run's own: full
+  with tarfile.open(tmp_path / "packed" / "run.tar.gz") as tar:
+    tar.extractall(tmp_path / "elsewhere", filter="data")
+  d = str(tmp_path / "elsewhere" / "kept")
+  assert checkpoint.complete_steps(os.path.join(d, "checkpoints")) == [300]
   after, meta = checkpoint.restore(os.path.join(d, "checkpoints"), fresh)
-  assert meta["exclude"] == list(PORTABLE_EXCLUDE)
+  assert meta["exclude"] == list(PORTABLE_EXCLUDE) and int(np.sum(after.buffer.size)) == 0
   for a, b in zip(jax.tree.leaves((before.agent, before.obs_stats, before.key, before.env_steps)),
                   jax.tree.leaves((after.agent, after.obs_stats, after.key, after.env_steps))):
     np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-  assert int(np.sum(after.buffer.size)) == 0 and int(np.sum(before.buffer.size)) > 0
-  with pytest.raises(SystemExit, match="already leaves out"):
-    refill_cost.strip(d)
+  with open(os.path.join(d, "config.json")) as f:
+    assert json.load(f)["train"]["checkpoint_buffer"] is True  # the run's own flags resume it
+  assert portable.strip_newest(d) == (300, False)  # already portable: kept as it is
+  capsys.readouterr()
+  runner.train(tiny_config(total_steps=400), d, resume=True, progress=True)
+  out = capsys.readouterr().out
+  assert "resumed without its replay and env state" in out and "refilling the replay with 300 transitions" in out
+  ckpt = os.path.join(d, "checkpoints")
+  assert checkpoint.complete_steps(ckpt)[-1] == 400
+  assert checkpoint.restore(ckpt, fresh)[1]["exclude"] == []  # full again: exact resumes from here
 
 
 @pytest.mark.slow

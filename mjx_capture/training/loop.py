@@ -34,9 +34,12 @@ from mjx_capture.training.run_lock import FolderInUse, RunLock
 from mjx_capture.training.selection import Selection
 from mjx_capture.training.trainer import Trainer
 
-# Train fields that may change between a run and its resumption: the budget, the evaluations and
-# what only schedules the run (a checkpoint restores on any number of devices).
-RESUMABLE_CHANGES = SCHEDULING_FIELDS | {"total_steps", "eval_every", "eval_episodes", "heldout_episodes"}
+# Train fields that may change between a run and its resumption: the budget, the evaluations,
+# what only schedules the run (a checkpoint restores on any number of devices) and what its
+# checkpoints hold (a run keeps full checkpoints where it trains, and a stripped copy of one moves
+# to another machine: training/portable.py; each checkpoint says what it left out).
+RESUMABLE_CHANGES = SCHEDULING_FIELDS | {"total_steps", "eval_every", "eval_episodes", "heldout_episodes",
+                                         "checkpoint_buffer"}
 
 
 # What a checkpoint leaves out with TrainConfig.checkpoint_buffer=False. Without its replay a resume
