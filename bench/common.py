@@ -60,6 +60,16 @@ def append_rows(rows, path: str = RESULTS, device: str = "") -> None:
       w.writerow([date, dev, bench, n, metric, f"{value:.6g}", cmd])
 
 
+def report(rows, out: str, note: str = "") -> None:
+  """A parent benchmark's last step: this process's device name (with `note` after it) printed,
+  and `rows` appended to the results file `out` ('' = printed only). A script that times child
+  processes calls it at its end, so that its own JAX takes the device only after them."""
+  device = device_name()
+  print(f"{device}{note}")
+  if out:
+    append_rows(rows, out, device=device)
+
+
 @contextlib.contextmanager
 def timing_gate():
   """Holds the file lock named by $BENCH_GATE (if set) while timing.

@@ -129,10 +129,7 @@ def main(_):
 
   from bench import common
 
-  device = common.device_name()
-  print(f"{device}  jax {jax.__version__}")
-  if FLAGS.out:
-    common.append_rows(rows, FLAGS.out, device=device)
+  common.report(rows, FLAGS.out, f"  jax {jax.__version__}")
 
 
 if __name__ == "__main__":

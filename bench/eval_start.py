@@ -81,11 +81,8 @@ def main(_):
 
   from bench import common
 
-  device = common.device_name()
-  print(f"{device}  jax {jax.__version__}  {FLAGS.episodes} episodes: first {times[0]:.1f} s, "
-        f"next {later:.1f} s (median of {len(times) - 1})")
-  if FLAGS.out:
-    common.append_rows(rows, FLAGS.out, device=device)
+  common.report(rows, FLAGS.out, f"  jax {jax.__version__}  {FLAGS.episodes} episodes: first {times[0]:.1f} s, "
+                f"next {later:.1f} s (median of {len(times) - 1})")
 
 
 if __name__ == "__main__":

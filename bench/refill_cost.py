@@ -150,10 +150,7 @@ def main(_):
   # JAX starts in this process only now: it must not hold the device while the children run.
   from bench import common
 
-  device = common.device_name()
-  print(device)
-  if FLAGS.out:
-    common.append_rows(rows, FLAGS.out, device=device)
+  common.report(rows, FLAGS.out)
 
 
 if __name__ == "__main__":
