@@ -454,12 +454,13 @@ class RunConfig:
     """One-line notes a run prints at its start: settings that are valid but known to go badly.
     The raw touch force (in N, thousands in contact) into networks whose other inputs are O(1):
     on one H100 the `paper` preset's tactile critic exploded five times in 20M steps without
-    observation normalisation and never with it (docs/results.md, sessions 45-46)."""
+    observation normalisation and never with it (docs/results.md, sessions 45-46); three more seeds
+    without it all diverged at 0.3M steps and none had learned by 4.9M (session 48)."""
     touch_seen = self.env.tactile and self.train.blind_touch_seeds < self.train.seeds
     if touch_seen and not self.agent.obs_norm:
       return ("note: the touch force reaches the networks raw, in N (--obs_norm=false); so fed, the "
-              "paper preset's tactile critic diverged five times in 20M steps (one seed), and not once "
-              "with --obs_norm=true (docs/results.md)",)
+              "paper preset's tactile critic diverged in 4 of 4 seeds (3 of them never learned in 4.9M "
+              "steps), and not once in one seed with --obs_norm=true (docs/results.md)",)
     return ()
 
   def to_dict(self) -> dict:
