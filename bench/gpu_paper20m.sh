@@ -10,7 +10,7 @@
 # (PRECISION= for the process's `highest`).
 # The budget: a session's 1,800 s of device time, the machine's start included, held at most 30
 # min. Three calls of BUDGET = (status's budget_left_s - 60) / 3 each (about 570 s once the machine
-# is up) train about 3 x (570 - 60 start and compile - 90 ending) = 1,260 s: 19.3M steps at the
+# is up) train about 3 x (570 - 60 start and compile - 90 ending; 120 with PORTABLE) = 1,260 s: 19.3M steps at the
 # paper preset's last measured 15.3k env steps/s (H100, highest), 20M only if TF32 is faster than
 # that. A run that falls short keeps its last checkpoint's figures (train.csv, eval.csv, the
 # held-out evaluation of each call's ending), but cannot be continued in another session.
@@ -43,7 +43,8 @@ cd "$(dirname "$0")/.."
 # of run: 5 seeds). The first resume of a session refills the replay with the restored policy (not
 # an exact resume; train.py says so, and bench/refill_cost.py measures what it costs); the next
 # calls on that machine resume exactly from the full checkpoints written since. The strip's own
-# process (imports, the start state from JAX's cache, the restore) is why ENDING_S is larger.
+# process (imports, the start state from JAX's cache, the restore) is why ENDING_S is larger:
+# session 48's first such call (3 seeds, H200) ended about 30 s after its time limit, pack included.
 TACTILE=${TACTILE:-true} PRECISION=${PRECISION-default} EXTRA=${EXTRA:-} TAG=${TAG:-}
 SEEDS=${SEEDS:-1} PORTABLE=${PORTABLE:-0}
 [[ -n $EXTRA && -z $TAG ]] && { echo "EXTRA=\"$EXTRA\" needs a TAG (the run folder's name)" >&2; exit 2; }
@@ -77,8 +78,11 @@ echo "wall-clock before this call: $PREV s" | tee -a "$LOG"
 run 120 python3 train.py "${ARGS[@]}" --time_limit_s=$(( PREV + $(left) - ENDING_S ))
 # A call brings back 8 files at most: a portable run's folder comes whole in run.tar.gz (its logs,
 # final.json and policies with it), so that its parts have the room.
-# A pack that fails (no checkpoint yet, or too large) brings back the plain files instead.
-if ! (( PORTABLE )) || ! STRIP=1 bash bench/pack_run.sh "$DIR" "$OUT" 2>&1 | { filt || true; } | tee -a "$LOG"; then
+# A pack that fails (no checkpoint yet, too large, a failed strip, or one that runs past what the
+# call has left, at least 30 s) brings back the plain files instead.
+PACK_LIMIT=$(( $(left) > 30 ? $(left) : 30 ))
+if ! (( PORTABLE )) || ! STRIP=1 timeout "$PACK_LIMIT" bash bench/pack_run.sh "$DIR" "$OUT" 2>&1 | { filt || true; } \
+     | tee -a "$LOG"; then
   for f in config.json train.csv eval.csv final.json; do [[ -f $DIR/$f ]] && cp "$DIR/$f" "$OUT/"; done
   tar -czf "$OUT/policies.tar.gz" -C "$DIR" $(cd "$DIR" && ls -d policy_* seed*/policy_* 2>/dev/null) 2>/dev/null
 fi

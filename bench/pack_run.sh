@@ -26,7 +26,13 @@ STRIP=${STRIP:-0}
 NEWEST=$(ls "$DIR/checkpoints" 2>/dev/null | grep -x '[0-9][0-9]*' | sort -n | tail -1 || true)
 [[ -n $NEWEST ]] || { echo "pack_run.sh: $DIR holds no complete checkpoint" >&2; exit 2; }
 PARENT=$(dirname "$DIR") NAME=$(basename "$DIR")
-LIST=$(mktemp) STAGE=""; trap 'rm -f "$LIST"; [[ -z $STAGE ]] || rm -rf "$STAGE"' EXIT
+# On any failure nothing half-made is left in OUT_DIR (a call would bring it back as if whole).
+LIST=$(mktemp) STAGE="" PACKED=0
+cleanup() {
+  rm -f "$LIST"; [[ -z $STAGE ]] || rm -rf "$STAGE"
+  (( PACKED )) || rm -f "$OUT_DIR"/run.tar.gz "$OUT_DIR"/run.tar.gz.tmp "$OUT_DIR"/run.tar.gz.part-*
+}
+trap cleanup EXIT
 # list_files: what is packed of $PARENT/$NAME, into $LIST.
 list_files() {
   ( cd "$PARENT"
@@ -40,20 +46,25 @@ mkdir -p "$OUT_DIR"
 rm -f "$OUT_DIR"/run.tar.gz "$OUT_DIR"/run.tar.gz.part-*
 if (( STRIP )); then  # the checkpoint's files change names when written again: listed anew
   STAGE=$(mktemp -d)
-  tar -c --no-recursion -C "$PARENT" -T "$LIST" | tar -x -C "$STAGE"
+  tar -c --no-recursion -C "$PARENT" -T "$LIST" | tar -x -C "$STAGE" \
+    || { echo "pack_run.sh: copying $DIR to $STAGE failed (above)" >&2; exit 2; }
   "${PYTHON:-python3}" "$(dirname "$0")/strip_run.py" --run="$STAGE/$NAME" \
     || { echo "pack_run.sh: the checkpoint of $DIR could not be stripped (above)" >&2; exit 2; }
   PARENT=$STAGE
   list_files
 fi
-tar -czf "$OUT_DIR/run.tar.gz" --no-recursion -C "$PARENT" -T "$LIST"
+tar -czf "$OUT_DIR/run.tar.gz.tmp" --no-recursion -C "$PARENT" -T "$LIST" \
+  || { echo "pack_run.sh: packing $DIR failed (above)" >&2; exit 2; }
+mv "$OUT_DIR/run.tar.gz.tmp" "$OUT_DIR/run.tar.gz"
 BYTES=$(stat -c %s "$OUT_DIR/run.tar.gz")
 if (( BYTES > MAX )); then
-  rm "$OUT_DIR/run.tar.gz"
   echo "pack_run.sh: $DIR packs into $BYTES bytes, more than MAX_BYTES=${MAX_BYTES:-60M} (a device call brings back 64 MiB in all): fewer seeds per run" >&2
   exit 2
 fi
 if (( BYTES > PART_BYTES )); then
-  split -b "$PART" -d "$OUT_DIR/run.tar.gz" "$OUT_DIR/run.tar.gz.part-" && rm "$OUT_DIR/run.tar.gz"
+  split -b "$PART" -d "$OUT_DIR/run.tar.gz" "$OUT_DIR/run.tar.gz.part-" \
+    || { echo "pack_run.sh: splitting the pack of $DIR failed (above)" >&2; exit 2; }
+  rm "$OUT_DIR/run.tar.gz"
 fi
+PACKED=1
 echo "packed $DIR (checkpoint $NEWEST$( (( STRIP )) && echo ", stripped")) into $OUT_DIR: $BYTES bytes in $(ls "$OUT_DIR" | grep -c '^run\.tar\.gz') file(s)"

@@ -9,8 +9,9 @@ side by side, held-out success at the end, paired seed by seed.
 Each step is its own train.py process, one after another: (1) the run to --split_steps with its
 replay in the checkpoint; (2) a copy of that folder whose checkpoint is written again without the
 replay and the envs' state, as --checkpoint_buffer=false writes it (bench/strip_run.py, its own
-process too: JAX must not hold the device while the runs do); (3) the original resumed exactly and (4) the
-copy resumed with its refill, both to --total_steps. Both continue from the same agent, key,
+process too: JAX must not hold the device while the runs do); (3) the original resumed exactly
+and (4) the copy resumed with its refill, both to --total_steps, both with the run's own flags (so both write
+full checkpoints after the split, as a portable run does once it has refilled). Both continue from the same agent, key,
 observation statistics and schedule, and train.py's held-out episodes are drawn from the run's
 seed alone (the same episodes for both). What differs is what a bufferless resume does: the
 replay holds the restored policy's transitions, not the history; the envs restart; and the
@@ -97,8 +98,7 @@ def main(_):
            ("copy", lambda: shutil.copytree(dirs["exact"], dirs["refilled"])),
            ("strip", lambda: child([os.path.join(ROOT, "bench", "strip_run.py"), f"--run={dirs['refilled']}"], log)),
            ("exact", lambda: child(train(dirs["exact"], f"--total_steps={FLAGS.total_steps}", "--resume"), log)),
-           ("refilled", lambda: child(train(dirs["refilled"], f"--total_steps={FLAGS.total_steps}", "--resume",
-                                            "--checkpoint_buffer=false"), log))]
+           ("refilled", lambda: child(train(dirs["refilled"], f"--total_steps={FLAGS.total_steps}", "--resume"), log))]
   results, t0 = {}, time.perf_counter()
   try:
     for i, (name, run) in enumerate(steps):

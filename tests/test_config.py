@@ -157,6 +157,17 @@ def test_gpu_demo_is_the_configuration_of_its_committed_run():
   assert cfg["agent"] == ran["agent"] and cfg["env"] == ran["env"]
 
 
+def test_a_resume_may_change_what_its_checkpoints_hold_but_not_what_it_learns():
+  """A run kept with full checkpoints resumes from a stripped copy with its own flags, and a
+  bufferless run may go on with full checkpoints (training/portable.py): checkpoint_buffer is no
+  difference that forbids a resume; the env count still is."""
+  from mjx_capture.training.loop import config_differences
+  saved = preset("paper", env={"tactile": True}).to_dict()
+  assert config_differences(saved, preset("paper", env={"tactile": True}, train={"checkpoint_buffer": False})) == []
+  assert config_differences(saved, preset("paper", env={"tactile": True}, train={"num_envs": 256})) == [
+      "train.num_envs: checkpoint 512 vs now 256"]
+
+
 def test_scheduling_fields_name_train_fields_that_resume_and_pool_may_change():
   from docs.science_table import POOL_MAY_DIFFER
   from mjx_capture.training.loop import RESUMABLE_CHANGES

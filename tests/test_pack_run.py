@@ -94,7 +94,7 @@ def test_a_bad_strip_value_or_a_checkpoint_that_cannot_be_stripped_is_refused_in
   assert r.returncode == 2 and r.stderr.strip() == "pack_run.sh: STRIP=yes: 0 or 1", r.stderr
   r = subprocess.run(["bash", PACK, str(run), str(tmp_path / "out")], capture_output=True, text=True,
                      env={**os.environ, "STRIP": "1", "PYTHON": sys.executable})
-  lines = r.stderr.strip().splitlines()
+  lines = r.stderr.strip().splitlines()[-2:]  # the strip's, then pack_run.sh's (an import may say more above)
   assert r.returncode == 2 and len(lines) == 2, r.stderr
   assert lines[0].startswith("strip_run.py: error: ") and "config.json cannot be read as a run config" in lines[0]
   assert lines[1] == f"pack_run.sh: the checkpoint of {run} could not be stripped (above)"

@@ -1,4 +1,4 @@
-"""bench/refill_cost.py's arithmetic and refusals (its --strip: tests/test_training.py)."""
+"""bench/refill_cost.py's arithmetic and refusals (the strip it runs, bench/strip_run.py: tests/test_training.py)."""
 
 import math
 import os

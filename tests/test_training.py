@@ -209,7 +209,8 @@ def test_a_bufferless_checkpoint_resumes_with_a_refilled_replay_and_says_so(tmp_
   runner.train(cfg, d, resume=True, progress=True)
   out = capsys.readouterr().out
   assert "resumed from checkpoint at 100 env steps" in out
-  assert ("resumed without its replay and env state (saved with --checkpoint_buffer=false): the envs restart "
+  assert ("resumed without its replay and env state (a checkpoint written without them: --checkpoint_buffer=false "
+          "or bench/strip_run.py): the envs restart "
           "with new episodes; refilling the replay with 100 transitions") in out
   with open(os.path.join(d, "train.csv")) as f:
     assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100, 200, 300]
@@ -441,11 +442,15 @@ def test_a_run_with_full_checkpoints_moves_as_a_stripped_copy_and_refills_once(f
   before, meta = checkpoint.restore(os.path.join(src, "checkpoints"), fresh)
   assert meta["exclude"] == [] and int(np.sum(before.buffer.size)) > 0
   listing = sorted(os.path.relpath(os.path.join(r, f), src) for r, _, fs in os.walk(src) for f in fs)
+  stage_root = tmp_path / "tmp"  # where the strip's copy is staged: removed when packed
+  stage_root.mkdir()
   r = subprocess.run(["bash", os.path.join(ROOT, "bench", "pack_run.sh"), src, str(tmp_path / "packed")],
-                     capture_output=True, text=True, env={**os.environ, "STRIP": "1", "PYTHON": sys.executable})
+                     capture_output=True, text=True,
+                     env={**os.environ, "STRIP": "1", "PYTHON": sys.executable, "TMPDIR": str(stage_root)})
   assert r.returncode == 0, r.stderr
   assert "checkpoint 300 of" in r.stdout and "written without its replay and envs' state" in r.stdout
   assert "(checkpoint 300, stripped)" in r.stdout
+  assert os.listdir(stage_root) == []
   assert sorted(os.path.relpath(os.path.join(r, f), src) for r, _, fs in os.walk(src) for f in fs) == listing
   assert checkpoint.restore(os.path.join(src, "checkpoints"), fresh)[1]["exclude"] == []  # the run's own: full
   with tarfile.open(tmp_path / "packed" / "run.tar.gz") as tar:
@@ -467,6 +472,17 @@ def test_a_run_with_full_checkpoints_moves_as_a_stripped_copy_and_refills_once(f
   ckpt = os.path.join(d, "checkpoints")
   assert checkpoint.complete_steps(ckpt)[-1] == 400
   assert checkpoint.restore(ckpt, fresh)[1]["exclude"] == []  # full again: exact resumes from here
+  # In place, on a folder with more checkpoints than orbax keeps by default: only the newest is
+  # rewritten, the older ones stay, and nothing is left set aside.
+  inplace = os.path.join(str(tmp_path), "inplace")
+  shutil.copytree(d_full, inplace)
+  ck = os.path.join(inplace, "checkpoints")
+  shutil.copytree(os.path.join(ck, "100"), os.path.join(ck, "50"))
+  assert checkpoint.complete_steps(ck) == [50, 100, 200, 300]
+  assert portable.strip_newest(inplace) == (300, True)
+  assert sorted(os.listdir(ck)) == ["100", "200", "300", "50", "best.json"]
+  assert checkpoint.restore(ck, fresh)[1]["exclude"] == list(PORTABLE_EXCLUDE)
+  assert checkpoint.restore(ck, fresh, step=200)[1]["exclude"] == []
 
 
 @pytest.mark.slow
@@ -486,12 +502,16 @@ def test_a_bufferless_checkpoint_that_kept_the_envs_state_resumes_from_it(full_r
   checkpoint.save(ckpt, 300, saved, cfg.to_dict(), exclude=("buffer",))
   restored, meta = checkpoint.restore(ckpt, fresh)
   assert meta["exclude"] == ["buffer"] and int(np.sum(restored.buffer.size)) == 0
+  from mjx_capture.training import portable
+  assert portable.strip_newest(d) == (300, False)  # bufferless already: its envs' state is kept
+  assert checkpoint.restore(ckpt, fresh)[1]["exclude"] == ["buffer"]
   for a, b in zip(jax.tree.leaves(restored.env_state), jax.tree.leaves(saved.env_state)):
     np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
   capsys.readouterr()
   runner.train(tiny_config(total_steps=400), d, resume=True, progress=True)
   out = capsys.readouterr().out
-  assert ("resumed without its replay (saved with --checkpoint_buffer=false): refilling the replay with "
+  assert ("resumed without its replay (a checkpoint written without them: --checkpoint_buffer=false or "
+          "bench/strip_run.py): refilling the replay with "
           "300 transitions") in out and "restart" not in out
   with open(os.path.join(d, "train.csv")) as f:
     assert [int(r["env_steps"]) for r in csv.DictReader(f)] == [100, 200, 300, 400]

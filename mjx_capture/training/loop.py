@@ -177,8 +177,9 @@ def _train(cfg, logdir, resume, progress, max_chunks, provenance, compile_ahead,
   if resume and bufferless:  # after prepare, which traces the chunk first (from empty trace caches)
     refill = trainer.refill_chunks(start_steps) * tc.steps_per_chunk
     restart = "env_state" in saved_without  # older bufferless checkpoints hold the envs' state
-    prog.note(f"resumed without its replay{' and env state' if restart else ''} (saved with "
-              f"--checkpoint_buffer=false): {'the envs restart with new episodes; ' if restart else ''}"
+    prog.note(f"resumed without its replay{' and env state' if restart else ''} (a checkpoint written "
+              f"without them: --checkpoint_buffer=false or bench/strip_run.py): "
+              f"{'the envs restart with new episodes; ' if restart else ''}"
               f"refilling the replay with {refill:,} transitions of the restored policy, no updates, "
               "not counted in env steps; not an exact resume")
     if restart:

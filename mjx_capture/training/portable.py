@@ -6,7 +6,8 @@ A run kept with full checkpoints where it trains resumes exactly there, call aft
 machine; a stripped copy of its newest checkpoint is what travels to the next machine, whose
 resume refills the replay once (Trainer.refill) and then writes full checkpoints again. A bufferless
 resume costs learning (bench/refill_cost.py), so it is paid once per move, not once per resume.
-Used by bench/strip_run.py (bench/pack_run.sh's STRIP=1) and bench/refill_cost.py.
+Run by bench/strip_run.py, the command that bench/pack_run.sh's STRIP=1 and bench/refill_cost.py
+call.
 """
 
 from __future__ import annotations
@@ -19,10 +20,13 @@ from mjx_capture.training import checkpoint
 
 
 def strip_newest(logdir: str) -> tuple[int, bool]:
-  """Rewrites `logdir`'s newest complete checkpoint without loop.PORTABLE_EXCLUDE, in place (meant
-  for a copy of the run folder). Returns (its step, whether it was rewritten: False for a
-  checkpoint that already leaves those out). config.json is kept: what a checkpoint holds may
-  change on a resume (loop.RESUMABLE_CHANGES), so the next resume runs with the run's own flags."""
+  """Rewrites `logdir`'s newest complete checkpoint without loop.PORTABLE_EXCLUDE. Returns (its
+  step, whether it was rewritten: False for a checkpoint that already leaves the replay out, as
+  a resume then refills it either way; an older one that kept the envs' state keeps it).
+  config.json is kept: what a checkpoint holds may change on a resume (loop.RESUMABLE_CHANGES), so
+  the next resume runs with the run's own flags. Meant for a copy of a run folder (bench/pack_run.sh
+  STRIP=1 stages one), but safe in place: the full checkpoint is set aside until the stripped one
+  is complete, and put back if that write fails."""
   from mjx_capture.config import RunConfig
   from mjx_capture.task.env import CaptureEnv
   from mjx_capture.training.loop import PORTABLE_EXCLUDE, RunError
@@ -39,12 +43,19 @@ def strip_newest(logdir: str) -> tuple[int, bool]:
     raise RunError(f"{logdir}/config.json cannot be read as a run config ({e})") from None
   # The template only gives restore its structure: its replay is zeros, never read.
   ts, meta = checkpoint.restore(ckpt, Trainer(cfg, CaptureEnv(cfg.env)).init(), step)
-  if set(PORTABLE_EXCLUDE) <= set(meta.get("exclude", ())):
+  if "buffer" in meta.get("exclude", ()):
     return step, False
-  # Orbax writes a step to a temporary folder and renames it when complete, and refuses a step
-  # that exists: the full checkpoint goes first. Only a copy is stripped, so nothing is lost if
-  # this write fails.
-  shutil.rmtree(os.path.join(ckpt, str(step)))
+  # Orbax refuses to write a step that exists: the full checkpoint moves aside under a name that
+  # is no step (checkpoint.complete_steps counts digits only), and is removed once the stripped
+  # one is whole.
+  full, aside = os.path.join(ckpt, str(step)), os.path.join(ckpt, f"{step}.full-aside")
+  os.rename(full, aside)
   keep_all = len(checkpoint.complete_steps(ckpt)) + 1  # orbax's max_to_keep: no older checkpoint deleted
-  checkpoint.save(ckpt, step, ts, meta.get("config", cfg.to_dict()), keep=keep_all, exclude=PORTABLE_EXCLUDE)
+  try:
+    checkpoint.save(ckpt, step, ts, meta.get("config", cfg.to_dict()), keep=keep_all, exclude=PORTABLE_EXCLUDE)
+  except BaseException:
+    shutil.rmtree(full, ignore_errors=True)
+    os.rename(aside, full)
+    raise
+  shutil.rmtree(aside)
   return step, True
