@@ -31,7 +31,6 @@ def define_flags() -> None:
 def main() -> int:
   if not FLAGS.run:
     raise ValueError("--run is required (see --help)")
-  cli.quiet_mjx_import()
   from mjx_capture import compile_cache
   from mjx_capture.training import portable
 
@@ -44,6 +43,7 @@ def main() -> int:
 
 
 def run(argv=None) -> None:
+  cli.quiet_mjx_import()  # before the loop's import pulls MJX in, which prints its Warp lines otherwise
   from mjx_capture.training.loop import REFUSALS
 
   cli.run_command(argv, PROG, __doc__, define_flags, main, (*REFUSALS, ValueError, OSError), end_at_once=True)
