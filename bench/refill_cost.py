@@ -9,18 +9,18 @@ side by side, held-out success at the end, paired seed by seed.
 Each step is its own train.py process, one after another: (1) the run to --split_steps with its
 replay in the checkpoint; (2) a copy of that folder whose checkpoint is written again without the
 replay and the envs' state, as --checkpoint_buffer=false writes it (bench/strip_run.py, its own
-process too: JAX must not hold the device while the runs do); (3) the original resumed exactly
-and (4) the copy resumed with its refill, both to --total_steps, both with the run's own flags (so both write
-full checkpoints after the split, as a portable run does once it has refilled). Both continue from the same agent, key,
-observation statistics and schedule, and train.py's held-out episodes are drawn from the run's
-seed alone (the same episodes for both). What differs is what a bufferless resume does: the
-replay holds the restored policy's transitions, not the history; the envs restart; and the
-refill's steps draw from the key and, with obs_norm, move the observation statistics. The
-paired difference (refilled - exact) of each seed's held-out success, with a t-interval over
-seeds, is its cost in learning; the last policy's is the measure, as a best-selected policy
-selected before the split is the same policy in both (how many seeds were selected after the
-split is reported). The difference in training wall-clock is the cost in time (the refill, and
-the compile of its collect program).
+process too: JAX must not hold the device while the runs do); (3) the original resumed exactly and
+(4) the copy resumed with its refill, both to --total_steps, both with the run's own flags (so both
+write full checkpoints after the split, as a portable run does once it has refilled). Both continue
+from the same agent, key, observation statistics and schedule, and train.py's held-out episodes are
+drawn from the run's seed alone (the same episodes for both). What differs is what a bufferless
+resume does: the replay holds the restored policy's transitions, not the history; the envs restart;
+and the refill's steps draw from the key and, with obs_norm, move the observation statistics. The
+paired difference (refilled - exact) of each seed's held-out success, with a t-interval over seeds,
+is its cost in learning; the last policy's is the measure, as a best-selected policy selected
+before the split is the same policy in both (how many seeds were selected after the split is
+reported). The difference in training wall-clock is the cost in time (the refill, and the compile
+of its collect program).
 """
 
 from __future__ import annotations

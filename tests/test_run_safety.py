@@ -214,3 +214,39 @@ def test_a_checkpoint_of_an_earlier_state_format_is_refused_as_such(tmp_path, mo
   checkpoint.save(d, 20, {"q": jnp.zeros((2, 3))}, {})  # this version's format, another config
   with pytest.raises(checkpoint.CheckpointError, match="another config"):
     checkpoint.restore(d, {"q": jnp.ones((4, 3))}, step=20)
+
+
+def test_a_checkpoint_rewritten_without_a_field_keeps_the_others_and_survives_a_failed_write(tmp_path, monkeypatch):
+  """checkpoint.rewrite (training/portable.py's strip): the step is written again without the
+  excluded field, the older checkpoints stay, nothing is left set aside; a write that fails puts
+  the old checkpoint back as it was."""
+  import flax.struct
+  import jax.numpy as jnp
+
+  from mjx_capture.training import checkpoint
+
+  @flax.struct.dataclass
+  class State:
+    agent: jnp.ndarray
+    buffer: jnp.ndarray
+
+  d = str(tmp_path / "ckpt")
+  for step in (10, 20, 30, 40):  # more than save's default of 3 kept
+    checkpoint.save(d, step, State(jnp.full(3, float(step)), jnp.ones(1000)), {"run": 1}, keep=10)
+  template = State(jnp.zeros(3), jnp.zeros(1000))
+  checkpoint.rewrite(d, 40, State(jnp.full(3, 40.0), jnp.ones(1000)), {"run": 1}, ("buffer",))
+  assert sorted(os.listdir(d)) == ["10", "20", "30", "40"]
+  state, meta = checkpoint.restore(d, template)
+  assert meta["exclude"] == ["buffer"] and meta["config"] == {"run": 1}
+  assert float(state.agent[0]) == 40.0 and float(state.buffer.sum()) == 0.0  # the template's
+  assert checkpoint.restore(d, template, step=30)[1]["exclude"] == []
+
+  def disk_full(*args, **kw):
+    raise OSError("No space left on device")
+  monkeypatch.setattr(checkpoint, "save", disk_full)
+  with pytest.raises(OSError, match="No space left"):
+    checkpoint.rewrite(d, 30, State(jnp.full(3, 30.0), jnp.ones(1000)), {"run": 1}, ("buffer",))
+  monkeypatch.undo()
+  assert sorted(os.listdir(d)) == ["10", "20", "30", "40"]
+  state, meta = checkpoint.restore(d, template, step=30)
+  assert meta["exclude"] == [] and float(state.buffer.sum()) == 1000.0  # the full one, put back

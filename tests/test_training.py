@@ -441,7 +441,8 @@ def test_a_run_with_full_checkpoints_moves_as_a_stripped_copy_and_refills_once(f
   fresh = Trainer(cfg, CaptureEnv(cfg.env)).init()
   before, meta = checkpoint.restore(os.path.join(src, "checkpoints"), fresh)
   assert meta["exclude"] == [] and int(np.sum(before.buffer.size)) > 0
-  listing = sorted(os.path.relpath(os.path.join(r, f), src) for r, _, fs in os.walk(src) for f in fs)
+  files = lambda d: sorted(os.path.relpath(os.path.join(r, f), d) for r, _, fs in os.walk(d) for f in fs)
+  listing = files(src)
   stage_root = tmp_path / "tmp"  # where the strip's copy is staged: removed when packed
   stage_root.mkdir()
   r = subprocess.run(["bash", os.path.join(ROOT, "bench", "pack_run.sh"), src, str(tmp_path / "packed")],
@@ -451,7 +452,7 @@ def test_a_run_with_full_checkpoints_moves_as_a_stripped_copy_and_refills_once(f
   assert "checkpoint 300 of" in r.stdout and "written without its replay and envs' state" in r.stdout
   assert "(checkpoint 300, stripped)" in r.stdout
   assert os.listdir(stage_root) == []
-  assert sorted(os.path.relpath(os.path.join(r, f), src) for r, _, fs in os.walk(src) for f in fs) == listing
+  assert files(src) == listing
   assert checkpoint.restore(os.path.join(src, "checkpoints"), fresh)[1]["exclude"] == []  # the run's own: full
   with tarfile.open(tmp_path / "packed" / "run.tar.gz") as tar:
     tar.extractall(tmp_path / "elsewhere", filter="data")

@@ -14,6 +14,7 @@ import errno
 import logging
 import os
 import re
+import shutil
 from typing import Any, Optional
 
 import jax
@@ -68,6 +69,22 @@ def save(directory: str, step: int, state: Any, config: dict, keep: int = 3,
     reason = _short_reason(e)
     raise CheckpointError(f"writing checkpoint {step} to {directory} failed ({type(e).__name__}: {reason}); "
                           f"{kept}: fix the cause (e.g. free disk space) and continue with --resume") from None
+
+
+def rewrite(directory: str, step: int, state: Any, config: dict, exclude: tuple[str, ...]) -> None:
+  """Writes checkpoint `step`, which exists, again from `state` with `exclude` left out (e.g. a
+  full checkpoint made portable, training/portable.py). Orbax refuses a step that exists, so the
+  old one is set aside under a name that is no step (complete_steps counts digits only) until the
+  new one is whole, and put back if the write fails; no other checkpoint is deleted."""
+  old, aside = os.path.join(directory, str(step)), os.path.join(directory, f"{step}.rewrite-aside")
+  os.rename(old, aside)
+  try:
+    save(directory, step, state, config, keep=len(complete_steps(directory)) + 1, exclude=exclude)
+  except BaseException:
+    shutil.rmtree(old, ignore_errors=True)
+    os.rename(aside, old)
+    raise
+  shutil.rmtree(aside)
 
 
 # The operating system's causes a user can act on; tensorstore buries them mid-message behind

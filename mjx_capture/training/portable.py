@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 
 from mjx_capture.training import checkpoint
 
@@ -25,8 +24,8 @@ def strip_newest(logdir: str) -> tuple[int, bool]:
   a resume then refills it either way; an older one that kept the envs' state keeps it).
   config.json is kept: what a checkpoint holds may change on a resume (loop.RESUMABLE_CHANGES), so
   the next resume runs with the run's own flags. Meant for a copy of a run folder (bench/pack_run.sh
-  STRIP=1 stages one), but safe in place: the full checkpoint is set aside until the stripped one
-  is complete, and put back if that write fails."""
+  STRIP=1 stages one), but safe in place (checkpoint.rewrite keeps the full checkpoint until the
+  stripped one is complete)."""
   from mjx_capture.config import RunConfig
   from mjx_capture.task.env import CaptureEnv
   from mjx_capture.training.loop import PORTABLE_EXCLUDE, RunError
@@ -45,17 +44,5 @@ def strip_newest(logdir: str) -> tuple[int, bool]:
   ts, meta = checkpoint.restore(ckpt, Trainer(cfg, CaptureEnv(cfg.env)).init(), step)
   if "buffer" in meta.get("exclude", ()):
     return step, False
-  # Orbax refuses to write a step that exists: the full checkpoint moves aside under a name that
-  # is no step (checkpoint.complete_steps counts digits only), and is removed once the stripped
-  # one is whole.
-  full, aside = os.path.join(ckpt, str(step)), os.path.join(ckpt, f"{step}.full-aside")
-  os.rename(full, aside)
-  keep_all = len(checkpoint.complete_steps(ckpt)) + 1  # orbax's max_to_keep: no older checkpoint deleted
-  try:
-    checkpoint.save(ckpt, step, ts, meta.get("config", cfg.to_dict()), keep=keep_all, exclude=PORTABLE_EXCLUDE)
-  except BaseException:
-    shutil.rmtree(full, ignore_errors=True)
-    os.rename(aside, full)
-    raise
-  shutil.rmtree(aside)
+  checkpoint.rewrite(ckpt, step, ts, meta["config"], PORTABLE_EXCLUDE)
   return step, True
